@@ -1,0 +1,34 @@
+"""chainstiff: when and how a compliant planar serial manipulator buckles.
+
+Critical forces and buckling modes of straight chains, equilibria and force-deflection curves
+of straight and non-straight chains, their stability and events (buckling, snap-through,
+quasi-buckling). A Rust core does the numerics; :mod:`chainstiff.reference` is an independent
+pure-NumPy twin of the same functions.
+"""
+
+from __future__ import annotations
+
+from ._core import Chain, ConvergenceError, InvalidInputError, UnreachableError
+from ._results import BucklingAnalysis, Curve, Equilibrium, Event, Mode
+from ._buckling import *  # noqa: F401,F403
+from ._buckling import __all__ as _buckling_all
+from ._equilibrium import *  # noqa: F401,F403
+from ._equilibrium import __all__ as _equilibrium_all
+from . import reference  # noqa: F401
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Chain",
+    "InvalidInputError",
+    "UnreachableError",
+    "ConvergenceError",
+    "Mode",
+    "BucklingAnalysis",
+    "Equilibrium",
+    "Event",
+    "Curve",
+    "reference",
+    *_buckling_all,
+    *_equilibrium_all,
+]

@@ -1,0 +1,232 @@
+"""Small frozen result objects shared by the Rust-backed API and :mod:`chainstiff.reference`.
+
+They are plain containers (no numerics), so sharing them does not couple the two
+implementations.  Arrays stored in them are made read-only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Tuple
+
+import numpy as np
+
+__all__ = ["Mode", "BucklingAnalysis", "Equilibrium", "Event", "Curve"]
+
+
+def _frozen(a: object, dtype: type = float) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+def _fmt(a: np.ndarray, digits: int = 4) -> str:
+    return np.array2string(np.asarray(a), precision=digits, separator=", ", suppress_small=True)
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Mode:
+    """One buckling mode of a straight chain (DESIGN §2).
+
+    Attributes
+    ----------
+    load : float
+        Axial (compressive) load at which this mode is an equilibrium, force units.
+    angles : ndarray, shape (n,)
+        Joint angles of the mode; ``(angles, transverse_reaction)`` has unit norm and the
+        first non-zero angle is positive.
+    transverse_reaction : float
+        ``fy`` of the tip force for this shape (same scaling as ``angles``).
+    energy_factor : float
+        Eq. 39, ``sum k q^2 / sum L_s (sum_{j<=s} q_j)^2``; equals ``load``.
+    half_waves : int
+        1 + number of sign changes of the node lateral displacements.
+    signs : str
+        Joint-angle sign pattern, e.g. ``"+---"``.
+    label : str
+        ``"U"`` (one half-wave), ``"Z"`` (alternating joint signs) or ``"ZU"``.
+    stable : bool
+        True only for the lowest mode.
+    """
+
+    load: float
+    angles: np.ndarray
+    transverse_reaction: float
+    energy_factor: float
+    half_waves: int
+    signs: str
+    label: str
+    stable: bool
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "angles", _frozen(self.angles))
+
+    def __repr__(self) -> str:
+        return (
+            f"Mode(load={self.load:.6g}, label={self.label!r}, signs={self.signs!r}, "
+            f"half_waves={self.half_waves}, stable={self.stable}, "
+            f"angles={_fmt(self.angles)}, transverse_reaction={self.transverse_reaction:.4g})"
+        )
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class BucklingAnalysis:
+    """Buckling analysis of a straight chain: the critical force and the modes, lowest load first.
+
+    ``eigenvalues`` holds the ``n + 1`` eigenvalues of ``B^-1 A`` (eq. 34) for
+    ``method="paper"`` and is ``None`` otherwise.
+    """
+
+    critical_force: float
+    modes: Tuple[Mode, ...]
+    method: str
+    eigenvalues: Optional[np.ndarray] = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "modes", tuple(self.modes))
+        if self.eigenvalues is not None:
+            object.__setattr__(self, "eigenvalues", _frozen(self.eigenvalues))
+
+    @property
+    def loads(self) -> np.ndarray:
+        """Buckling loads of all returned modes, ascending."""
+        return _frozen([m.load for m in self.modes])
+
+    def __len__(self) -> int:
+        return len(self.modes)
+
+    def __repr__(self) -> str:
+        lines = [
+            f"BucklingAnalysis(critical_force={self.critical_force:.6g}, method={self.method!r}, "
+            f"{len(self.modes)} modes)"
+        ]
+        for i, m in enumerate(self.modes[:8]):
+            lines.append(
+                f"  #{i + 1}: load={m.load:.6g} {m.label:<2} {m.signs} "
+                f"{'stable' if m.stable else 'unstable'}"
+            )
+        if len(self.modes) > 8:
+            lines.append(f"  ... {len(self.modes) - 8} more")
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Equilibrium:
+    """An equilibrium of a loaded chain (DESIGN §3).
+
+    Attributes
+    ----------
+    angles : ndarray, shape (n,)
+        Joint angles ``q`` (radians).
+    fx, fy : float
+        External tip force in the base frame (compression: ``fx < 0``).
+    axial_load : float
+        ``-fx`` (positive in compression).
+    energy : float
+        Strain energy ``1/2 sum k (q - q0)^2``.
+    kind : str
+        ``"min"``, ``"saddle"`` or ``"max"`` of the energy on the constraint (displacement
+        control), or of the potential energy (force control).
+    stable : bool
+        ``kind == "min"``.
+    label : str
+        Shape label with its side: ``"U+"``, ``"Z-"``, ``"ZU+"``, or ``"straight"``.
+    dx, dy : float
+        Tip deflection ``x0 - x`` and ``y - y0``.
+    tip_stiffness : ndarray, shape (2, 2)
+        ``d F / d tip`` at this equilibrium (from the KKT sensitivities); NaN where the
+        equilibrium is degenerate.
+    """
+
+    angles: np.ndarray
+    fx: float
+    fy: float
+    axial_load: float
+    energy: float
+    kind: str
+    stable: bool
+    label: str
+    dx: float
+    dy: float
+    tip_stiffness: np.ndarray = field(default_factory=lambda: np.full((2, 2), np.nan))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "angles", _frozen(self.angles))
+        object.__setattr__(self, "tip_stiffness", _frozen(self.tip_stiffness))
+
+    def __repr__(self) -> str:
+        return (
+            f"Equilibrium(label={self.label!r}, kind={self.kind!r}, stable={self.stable}, "
+            f"axial_load={self.axial_load:.6g}, fy={self.fy:.4g}, energy={self.energy:.6g}, "
+            f"dx={self.dx:.4g}, dy={self.dy:.4g}, angles={_fmt(self.angles)})"
+        )
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Event:
+    """An event on a force-deflection curve (DESIGN §4).
+
+    ``kind`` is ``"bifurcation"``, ``"buckling"``, ``"snap"`` or ``"quasi-buckling"``;
+    ``index`` is the curve point at which the event is recorded (the first point after it).
+    """
+
+    kind: str
+    index: int
+    dx: float
+    axial_load: float
+    stiffness_before: float
+    stiffness_after: float
+    angles_before: np.ndarray
+    angles_after: np.ndarray
+    label_before: str = ""
+    label_after: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "angles_before", _frozen(self.angles_before))
+        object.__setattr__(self, "angles_after", _frozen(self.angles_after))
+
+    def __repr__(self) -> str:
+        shape = f", {self.label_before}->{self.label_after}" if self.label_before else ""
+        return (
+            f"Event({self.kind!r} at dx={self.dx:.5g}, axial_load={self.axial_load:.5g}, "
+            f"stiffness {self.stiffness_before:.4g} -> {self.stiffness_after:.4g}{shape})"
+        )
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Curve:
+    """A force-deflection curve: per-point arrays (length m) and the events found on it."""
+
+    dx: np.ndarray
+    dy: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
+    axial_load: np.ndarray
+    energy: np.ndarray
+    angles: np.ndarray
+    stiffness: np.ndarray
+    stable: np.ndarray
+    labels: Tuple[str, ...]
+    events: Tuple[Event, ...]
+    follow: str
+
+    def __post_init__(self) -> None:
+        for name in ("dx", "dy", "fx", "fy", "axial_load", "energy", "angles", "stiffness"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        object.__setattr__(self, "stable", _frozen(self.stable, dtype=bool))
+        object.__setattr__(self, "labels", tuple(self.labels))
+        object.__setattr__(self, "events", tuple(self.events))
+
+    def __len__(self) -> int:
+        return int(self.dx.shape[0])
+
+    def __repr__(self) -> str:
+        m = len(self)
+        if m == 0:
+            return f"Curve(follow={self.follow!r}, 0 points)"
+        ev = ", ".join(f"{e.kind}@{e.dx:.4g}" for e in self.events) or "none"
+        return (
+            f"Curve(follow={self.follow!r}, {m} points, dx {self.dx[0]:.4g}..{self.dx[-1]:.4g}, "
+            f"axial_load {np.nanmin(self.axial_load):.4g}..{np.nanmax(self.axial_load):.4g}, "
+            f"events: {ev})"
+        )

@@ -1,0 +1,1 @@
+//! Straight-chain buckling (DESIGN §2). Filled in by the buckling work.

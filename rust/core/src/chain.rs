@@ -1,0 +1,238 @@
+//! The planar serial chain: link lengths, joint stiffnesses and the unloaded shape (DESIGN §1).
+
+use crate::error::{Error, Result};
+
+/// A validated planar chain of `n >= 2` rigid links joined by elastic revolute joints.
+///
+/// Joint `i` (0-based here) has a torsional spring of stiffness `stiffness[i] >= 0`
+/// (force x length / radian); `0` is a passive joint. `lengths[i] > 0` (length units).
+/// `initial_angles` are the relative joint angles of the unloaded shape `q0` (radians).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chain {
+    lengths: Vec<f64>,
+    stiffness: Vec<f64>,
+    initial_angles: Vec<f64>,
+}
+
+/// Checks lengths and stiffnesses of a chain without building it (used by batch paths
+/// that must not allocate per row).
+pub fn validate(lengths: &[f64], stiffness: &[f64]) -> Result<()> {
+    let n = lengths.len();
+    if n < 2 {
+        return Err(Error::invalid(
+            "lengths",
+            None,
+            format!("must have at least 2 links, got {n}"),
+        ));
+    }
+    if stiffness.len() != n {
+        return Err(Error::invalid(
+            "stiffness",
+            None,
+            format!(
+                "must have the same size as lengths ({n}), got {}",
+                stiffness.len()
+            ),
+        ));
+    }
+    for (i, &l) in lengths.iter().enumerate() {
+        if !l.is_finite() {
+            return Err(Error::invalid(
+                "lengths",
+                Some(i),
+                format!("must be finite, got {l}"),
+            ));
+        }
+        if l <= 0.0 {
+            return Err(Error::invalid(
+                "lengths",
+                Some(i),
+                format!("must be > 0, got {l}"),
+            ));
+        }
+    }
+    let mut active = 0usize;
+    for (i, &k) in stiffness.iter().enumerate() {
+        if !k.is_finite() {
+            return Err(Error::invalid(
+                "stiffness",
+                Some(i),
+                format!("must be finite, got {k}"),
+            ));
+        }
+        if k < 0.0 {
+            return Err(Error::invalid(
+                "stiffness",
+                Some(i),
+                format!("must be >= 0, got {k}"),
+            ));
+        }
+        if k > 0.0 {
+            active += 1;
+        }
+    }
+    if active == 0 {
+        return Err(Error::invalid(
+            "stiffness",
+            None,
+            "has every joint passive (all zero): the chain has no elastic joint",
+        ));
+    }
+    Ok(())
+}
+
+impl Chain {
+    /// Builds and validates a chain. `initial_angles = None` is the straight chain.
+    pub fn new(
+        lengths: Vec<f64>,
+        stiffness: Vec<f64>,
+        initial_angles: Option<Vec<f64>>,
+    ) -> Result<Self> {
+        validate(&lengths, &stiffness)?;
+        let n = lengths.len();
+        let initial_angles = match initial_angles {
+            None => vec![0.0; n],
+            Some(q0) => {
+                if q0.len() != n {
+                    return Err(Error::invalid(
+                        "initial_angles",
+                        None,
+                        format!("must have the same size as lengths ({n}), got {}", q0.len()),
+                    ));
+                }
+                if let Some(i) = q0.iter().position(|v| !v.is_finite()) {
+                    return Err(Error::invalid(
+                        "initial_angles",
+                        Some(i),
+                        format!("must be finite, got {}", q0[i]),
+                    ));
+                }
+                q0
+            }
+        };
+        Ok(Chain {
+            lengths,
+            stiffness,
+            initial_angles,
+        })
+    }
+
+    /// `n` equal links of `length` and equal joints of `stiffness`; `passive_base` makes
+    /// joint 1 passive (`k_1 = 0`), as in the paper's 2- and 3-link examples.
+    pub fn uniform(n: usize, length: f64, stiffness: f64, passive_base: bool) -> Result<Self> {
+        if n < 2 {
+            return Err(Error::invalid("n", None, format!("must be >= 2, got {n}")));
+        }
+        if !(length.is_finite() && length > 0.0) {
+            return Err(Error::invalid(
+                "length",
+                None,
+                format!("must be finite and > 0, got {length}"),
+            ));
+        }
+        if !(stiffness.is_finite() && stiffness > 0.0) {
+            return Err(Error::invalid(
+                "stiffness",
+                None,
+                format!("must be finite and > 0, got {stiffness}"),
+            ));
+        }
+        let mut k = vec![stiffness; n];
+        if passive_base {
+            k[0] = 0.0;
+        }
+        Chain::new(vec![length; n], k, None)
+    }
+
+    /// Number of links (= number of joints).
+    pub fn n(&self) -> usize {
+        self.lengths.len()
+    }
+    /// Link lengths `L`.
+    pub fn lengths(&self) -> &[f64] {
+        &self.lengths
+    }
+    /// Joint stiffnesses `k`.
+    pub fn stiffness(&self) -> &[f64] {
+        &self.stiffness
+    }
+    /// Unloaded joint angles `q0`.
+    pub fn initial_angles(&self) -> &[f64] {
+        &self.initial_angles
+    }
+    /// Total length `sum L`.
+    pub fn total_length(&self) -> f64 {
+        self.lengths.iter().sum()
+    }
+    /// True when `q0` is the straight shape (all zero).
+    pub fn is_straight(&self) -> bool {
+        self.initial_angles.iter().all(|&q| q == 0.0)
+    }
+    /// Checks that `q` has one finite entry per joint.
+    pub fn check_angles(&self, name: &'static str, q: &[f64]) -> Result<()> {
+        if q.len() != self.n() {
+            return Err(Error::invalid(
+                name,
+                None,
+                format!(
+                    "must have one angle per joint ({}), got {}",
+                    self.n(),
+                    q.len()
+                ),
+            ));
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                name,
+                Some(i),
+                format!("must be finite, got {}", q[i]),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_bad_input_with_name_and_index() {
+        let e = Chain::new(vec![1.0, -1.0], vec![1.0, 1.0], None).unwrap_err();
+        assert_eq!(e.to_string(), "lengths[1] must be > 0, got -1");
+        let e = Chain::new(vec![1.0, f64::NAN], vec![1.0, 1.0], None).unwrap_err();
+        assert!(e.to_string().starts_with("lengths[1] must be finite"));
+        let e = Chain::new(vec![1.0, 1.0], vec![1.0, -2.0], None).unwrap_err();
+        assert_eq!(e.to_string(), "stiffness[1] must be >= 0, got -2");
+        let e = Chain::new(vec![1.0], vec![1.0], None).unwrap_err();
+        assert!(e.to_string().contains("at least 2"));
+        let e = Chain::new(vec![1.0, 1.0], vec![1.0], None).unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("stiffness must have the same size"));
+        let e = Chain::new(vec![1.0, 1.0], vec![0.0, 0.0], None).unwrap_err();
+        assert!(e.to_string().contains("every joint passive"));
+        let e = Chain::new(vec![1.0, 1.0], vec![1.0, 1.0], Some(vec![0.0])).unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("initial_angles must have the same size"));
+        let e = Chain::new(
+            vec![1.0, 1.0],
+            vec![1.0, 1.0],
+            Some(vec![0.0, f64::INFINITY]),
+        )
+        .unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("initial_angles[1] must be finite"));
+    }
+
+    #[test]
+    fn uniform_passive_base() {
+        let c = Chain::uniform(3, 2.0, 5.0, true).unwrap();
+        assert_eq!(c.stiffness(), &[0.0, 5.0, 5.0]);
+        assert_eq!(c.total_length(), 6.0);
+        assert!(c.is_straight());
+        assert!(Chain::uniform(1, 1.0, 1.0, false).is_err());
+    }
+}

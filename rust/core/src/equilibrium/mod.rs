@@ -1,0 +1,1 @@
+//! Equilibria, curves and events (DESIGN §3-4). Filled in by the equilibria work.

@@ -1,0 +1,50 @@
+//! Typed errors of the core. The Python binding maps each variant to an exception class.
+
+use thiserror::Error;
+
+/// Every failure the core can report. No numeric routine panics on user input.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Error {
+    /// An input is out of its domain. `name` is the argument (`"lengths"`), `index` the
+    /// offending entry where there is one.
+    #[error("{}", fmt_invalid(name, *index, reason))]
+    InvalidInput {
+        name: &'static str,
+        index: Option<usize>,
+        reason: String,
+    },
+    /// An iterative method stopped before reaching its tolerance.
+    #[error(
+        "{method} did not converge after {iterations} iterations (residual {residual:.3e}): {hint}"
+    )]
+    NoConvergence {
+        method: &'static str,
+        iterations: usize,
+        residual: f64,
+        hint: String,
+    },
+    /// The requested tip position is out of the chain's reach.
+    #[error("the tip target ({x:.6}, {y:.6}) is out of reach: {reason}")]
+    Unreachable { x: f64, y: f64, reason: String },
+}
+
+fn fmt_invalid(name: &str, index: Option<usize>, reason: &str) -> String {
+    match index {
+        Some(i) => format!("{name}[{i}] {reason}"),
+        None => format!("{name} {reason}"),
+    }
+}
+
+impl Error {
+    /// Shorthand for [`Error::InvalidInput`].
+    pub fn invalid(name: &'static str, index: Option<usize>, reason: impl Into<String>) -> Self {
+        Error::InvalidInput {
+            name,
+            index,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Result alias of the core.
+pub type Result<T> = std::result::Result<T, Error>;

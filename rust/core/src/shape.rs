@@ -1,0 +1,138 @@
+//! Shape descriptors of modes and equilibria: sign pattern, half-waves and the paper's
+//! U / Z / ZU labels (DESIGN §2). The NumPy reference implements the same rules.
+
+/// Relative threshold below which an entry counts as zero.
+const ZERO_REL: f64 = 1e-8;
+
+/// Sign pattern of the joint angles, one of `+`, `-`, `0` per joint.
+pub fn signs(q: &[f64]) -> String {
+    let m = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    q.iter()
+        .map(|&v| {
+            if m == 0.0 || v.abs() <= ZERO_REL * m {
+                '0'
+            } else if v > 0.0 {
+                '+'
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+/// `1 +` the number of sign changes of the node lateral displacements `d`, ignoring
+/// entries of magnitude `<= 1e-8 max|d|`.
+pub fn half_waves(d: &[f64]) -> usize {
+    let m = d.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let mut changes = 0;
+    let mut last = 0.0f64;
+    for &v in d {
+        if m == 0.0 || v.abs() <= ZERO_REL * m {
+            continue;
+        }
+        if last != 0.0 && v.signum() != last {
+            changes += 1;
+        }
+        last = v.signum();
+    }
+    1 + changes
+}
+
+/// The paper's label: `U` for one half-wave, `Z` when the joint signs strictly alternate,
+/// `ZU` otherwise.
+pub fn label(half_waves: usize, signs: &str) -> &'static str {
+    if half_waves == 1 {
+        return "U";
+    }
+    let b = signs.as_bytes();
+    let alternating = !b.contains(&b'0') && b.windows(2).all(|w| w[0] != w[1]);
+    if alternating {
+        "Z"
+    } else {
+        "ZU"
+    }
+}
+
+/// Node lateral displacements of a buckling mode, `y_j = sum_{s<=j} L_s theta_s`
+/// for `j = 1..n-1` (linearised kinematics).
+pub fn mode_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
+    let n = lengths.len();
+    let mut out = Vec::with_capacity(n.saturating_sub(1));
+    let (mut theta, mut y) = (0.0, 0.0);
+    for j in 0..n - 1 {
+        theta += q[j];
+        y += lengths[j] * theta;
+        out.push(y);
+    }
+    out
+}
+
+/// Signed distances of the inner nodes `1..n-1` of a configuration from its chord (the
+/// line from the base to the tip), positive to the left of the chord.
+pub fn chord_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
+    let n = lengths.len();
+    let mut pts = Vec::with_capacity(n);
+    let (mut theta, mut x, mut y) = (0.0f64, 0.0f64, 0.0f64);
+    for j in 0..n {
+        theta += q[j];
+        x += lengths[j] * theta.cos();
+        y += lengths[j] * theta.sin();
+        pts.push((x, y));
+    }
+    let (tx, ty) = pts[n - 1];
+    let r = tx.hypot(ty);
+    let (ux, uy) = if r > 1e-12 * lengths.iter().sum::<f64>() {
+        (tx / r, ty / r)
+    } else {
+        (1.0, 0.0)
+    };
+    pts[..n - 1]
+        .iter()
+        .map(|&(px, py)| ux * py - uy * px)
+        .collect()
+}
+
+/// Label of an equilibrium shape: `"straight"`, or `U`/`Z`/`ZU` with the side of the first
+/// significant node (`"U+"`, `"Z-"`).
+pub fn equilibrium_label(lengths: &[f64], q: &[f64]) -> String {
+    let d = chord_lateral(lengths, q);
+    let m = d.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let total: f64 = lengths.iter().sum();
+    if m <= 1e-9 * total {
+        return "straight".to_string();
+    }
+    let side = d
+        .iter()
+        .find(|v| v.abs() > ZERO_REL * m)
+        .map(|&v| if v > 0.0 { '+' } else { '-' })
+        .unwrap_or('+');
+    format!("{}{}", label(half_waves(&d), &signs(q)), side)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_table3_shapes() {
+        let l = [1.0; 4];
+        let u = [0.5185, -0.0902, -0.6156, -0.5721];
+        assert_eq!(signs(&u), "+---");
+        assert_eq!(half_waves(&mode_lateral(&l, &u)), 1);
+        assert_eq!(label(1, "+---"), "U");
+        let zu = [0.3863, -0.6009, -0.2026, 0.6628];
+        assert_eq!(half_waves(&mode_lateral(&l, &zu)), 2);
+        assert_eq!(label(2, &signs(&zu)), "ZU");
+        let z = [0.2062, -0.5713, 0.6623, -0.4356];
+        assert_eq!(half_waves(&mode_lateral(&l, &z)), 3);
+        assert_eq!(label(3, &signs(&z)), "Z");
+    }
+
+    #[test]
+    fn equilibrium_labels_with_side() {
+        let l = [1.0; 3];
+        assert_eq!(equilibrium_label(&l, &[0.0; 3]), "straight");
+        assert_eq!(equilibrium_label(&l, &[0.3, -0.3, -0.3]), "U+");
+        assert_eq!(equilibrium_label(&l, &[-0.3, 0.9, -0.9]), "Z-");
+    }
+}

@@ -1,0 +1,204 @@
+//! `chainstiff.Chain`: the validated, immutable chain, wrapping `chainstiff_core::Chain`.
+
+use chainstiff_core::Chain;
+use numpy::PyArray1;
+use pyo3::prelude::*;
+
+use crate::convert::{ro_array, vec1};
+use crate::errors::to_py;
+
+/// A planar serial chain of ``n >= 2`` rigid links joined by elastic revolute joints.
+///
+/// Parameters
+/// ----------
+/// lengths : array_like, shape (n,)
+///     Link lengths ``L`` (> 0, finite).
+/// stiffness : array_like, shape (n,)
+///     Joint stiffnesses ``k`` (>= 0, finite; 0 is a passive joint; not all 0).
+///     Joint 1 joins the ground to link 1.
+/// initial_angles : array_like, shape (n,), optional
+///     Relative joint angles ``q0`` of the unloaded shape (radians). Default: straight.
+///
+/// Raises
+/// ------
+/// InvalidInputError
+///     (a ``ValueError``) naming the argument and the index of the bad entry.
+///
+/// Examples
+/// --------
+/// >>> import chainstiff as cs
+/// >>> cs.Chain([1, 1, 1], [0, 1, 1])
+/// Chain(lengths=[1, 1, 1], stiffness=[0, 1, 1])
+#[pyclass(frozen, module = "chainstiff", name = "Chain")]
+pub struct PyChain {
+    pub inner: Chain,
+}
+
+fn fmt_list(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|x| format!("{}", Fmt(*x))).collect();
+    if items.len() > 8 {
+        format!(
+            "[{}, ..., {}] ({} values)",
+            items[..3].join(", "),
+            items[items.len() - 2..].join(", "),
+            items.len()
+        )
+    } else {
+        format!("[{}]", items.join(", "))
+    }
+}
+
+struct Fmt(f64);
+impl std::fmt::Display for Fmt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = format!("{:.6}", self.0);
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        write!(f, "{}", if s == "-0" { "0" } else { s })
+    }
+}
+
+#[pymethods]
+impl PyChain {
+    #[new]
+    #[pyo3(signature = (lengths, stiffness, initial_angles=None))]
+    fn new(
+        lengths: &Bound<'_, PyAny>,
+        stiffness: &Bound<'_, PyAny>,
+        initial_angles: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let l = vec1(lengths, "lengths")?;
+        let k = vec1(stiffness, "stiffness")?;
+        let q0 = match initial_angles {
+            Some(a) if !a.is_none() => Some(vec1(a, "initial_angles")?),
+            _ => None,
+        };
+        Ok(PyChain {
+            inner: Chain::new(l, k, q0).map_err(to_py)?,
+        })
+    }
+
+    /// A chain of ``n`` equal links and equal joints.
+    ///
+    /// Parameters
+    /// ----------
+    /// n : int
+    ///     Number of links (>= 2).
+    /// length, stiffness : float
+    ///     Each link's length and each joint's stiffness (> 0).
+    /// passive_base : bool
+    ///     Make joint 1 passive (``k_1 = 0``), as in the paper's 2- and 3-link examples.
+    ///
+    /// Examples
+    /// --------
+    /// >>> cs.Chain.uniform(3, passive_base=True).stiffness
+    /// array([0., 1., 1.])
+    #[staticmethod]
+    #[pyo3(signature = (n, length=1.0, stiffness=1.0, passive_base=false))]
+    fn uniform(n: i64, length: f64, stiffness: f64, passive_base: bool) -> PyResult<Self> {
+        if n < 2 {
+            return Err(crate::errors::invalid(format!("n must be >= 2, got {n}")));
+        }
+        Ok(PyChain {
+            inner: Chain::uniform(n as usize, length, stiffness, passive_base).map_err(to_py)?,
+        })
+    }
+
+    /// Link lengths ``L`` (read-only array).
+    #[getter]
+    fn lengths<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        ro_array(py, self.inner.lengths())
+    }
+    /// Joint stiffnesses ``k`` (read-only array).
+    #[getter]
+    fn stiffness<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        ro_array(py, self.inner.stiffness())
+    }
+    /// Unloaded joint angles ``q0`` (read-only array).
+    #[getter]
+    fn initial_angles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        ro_array(py, self.inner.initial_angles())
+    }
+    /// Number of links.
+    #[getter]
+    fn n(&self) -> usize {
+        self.inner.n()
+    }
+    /// Total length ``sum L``.
+    #[getter]
+    fn total_length(&self) -> f64 {
+        self.inner.total_length()
+    }
+    /// True when the unloaded shape is straight.
+    #[getter]
+    fn is_straight(&self) -> bool {
+        self.inner.is_straight()
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.n()
+    }
+
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        match other.cast::<PyChain>() {
+            Ok(o) => o.get().inner == self.inner,
+            Err(_) => false,
+        }
+    }
+
+    fn __hash__(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for v in self
+            .inner
+            .lengths()
+            .iter()
+            .chain(self.inner.stiffness())
+            .chain(self.inner.initial_angles())
+        {
+            v.to_bits().hash(&mut h);
+        }
+        h.finish()
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (
+            Bound<'py, PyArray1<f64>>,
+            Bound<'py, PyArray1<f64>>,
+            Bound<'py, PyArray1<f64>>,
+        ),
+    )> {
+        let py = slf.py();
+        let c = &slf.get().inner;
+        Ok((
+            slf.get_type().into_any(),
+            (
+                ro_array(py, c.lengths())?,
+                ro_array(py, c.stiffness())?,
+                ro_array(py, c.initial_angles())?,
+            ),
+        ))
+    }
+
+    fn __repr__(&self) -> String {
+        let mut s = format!(
+            "Chain(lengths={}, stiffness={}",
+            fmt_list(self.inner.lengths()),
+            fmt_list(self.inner.stiffness())
+        );
+        if !self.inner.is_straight() {
+            s.push_str(&format!(
+                ", initial_angles={}",
+                fmt_list(self.inner.initial_angles())
+            ));
+        }
+        s.push(')');
+        s
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyChain>()
+}

@@ -1,0 +1,50 @@
+//! Core errors -> Python exceptions. `InvalidInputError` and `UnreachableError` are
+//! `ValueError`s; `ConvergenceError` is an `ArithmeticError` (the input was fine, the
+//! iteration was not).
+
+use chainstiff_core::Error;
+use pyo3::create_exception;
+use pyo3::exceptions::{PyArithmeticError, PyValueError};
+use pyo3::prelude::*;
+
+create_exception!(
+    chainstiff,
+    InvalidInputError,
+    PyValueError,
+    "An argument is out of its domain; the message names it and the index."
+);
+create_exception!(
+    chainstiff,
+    UnreachableError,
+    PyValueError,
+    "The requested tip position is out of the chain's reach."
+);
+create_exception!(
+    chainstiff,
+    ConvergenceError,
+    PyArithmeticError,
+    "An iterative solver stopped before reaching its tolerance."
+);
+
+/// Maps a core error to its Python exception.
+pub fn to_py(e: Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        Error::InvalidInput { .. } => InvalidInputError::new_err(msg),
+        Error::Unreachable { .. } => UnreachableError::new_err(msg),
+        Error::NoConvergence { .. } => ConvergenceError::new_err(msg),
+    }
+}
+
+/// Shorthand for an `InvalidInputError` raised by the binding itself (shape/dtype checks).
+pub fn invalid(msg: impl Into<String>) -> PyErr {
+    InvalidInputError::new_err(msg.into())
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("InvalidInputError", py.get_type::<InvalidInputError>())?;
+    m.add("UnreachableError", py.get_type::<UnreachableError>())?;
+    m.add("ConvergenceError", py.get_type::<ConvergenceError>())?;
+    Ok(())
+}
