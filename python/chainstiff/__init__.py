@@ -14,9 +14,17 @@ from ._buckling import *  # noqa: F401,F403
 from ._buckling import __all__ as _buckling_all
 from ._equilibrium import *  # noqa: F401,F403
 from ._equilibrium import __all__ as _equilibrium_all
-from . import reference  # noqa: F401
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):  # lazy: the NumPy reference is only loaded when asked for
+    if name == "reference":
+        import importlib
+
+        return importlib.import_module(".reference", __name__)
+    raise AttributeError(f"module 'chainstiff' has no attribute {name!r}")
+
 
 __all__ = [
     "Chain",
