@@ -1,0 +1,361 @@
+"""The ``chainstiff`` command line: ``critical``, ``modes``, ``curve``, ``sweep`` and ``demo``.
+
+Every command prints a human-readable table by default and machine-readable output with
+``--json``; errors are one line on stderr and a non-zero exit status.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+EXIT_USAGE = 2
+
+
+class CliError(Exception):
+    """An error reported as one line and exit status 2."""
+
+
+def _floats(text: str, name: str) -> List[float]:
+    try:
+        return [float(v) for v in text.replace(";", ",").split(",") if v.strip() != ""]
+    except ValueError:
+        raise CliError(f"{name} must be comma-separated numbers, got {text!r}") from None
+
+
+def _chain(args: argparse.Namespace) -> Any:
+    import chainstiff as cs
+
+    lengths = _floats(args.lengths, "--lengths")
+    if args.stiffness is None:
+        raise CliError("--stiffness is required")
+    stiffness = _floats(args.stiffness, "--stiffness")
+    if len(stiffness) == 1 and len(lengths) > 1:
+        stiffness = stiffness * len(lengths)
+    q0 = _floats(args.initial_angles, "--initial-angles") if getattr(args, "initial_angles", None) else None
+    return cs.Chain(lengths, stiffness, q0)
+
+
+def _add_chain_args(p: argparse.ArgumentParser, initial: bool = False) -> None:
+    p.add_argument("--lengths", required=True, help="link lengths, comma-separated (e.g. 1,1,1,1)")
+    p.add_argument(
+        "--stiffness",
+        required=True,
+        help="joint stiffnesses, comma-separated; one value is repeated for every joint; 0 = passive",
+    )
+    if initial:
+        p.add_argument(
+            "--initial-angles",
+            default=None,
+            help="relative joint angles of the unloaded shape (radians), comma-separated; default straight",
+        )
+    p.add_argument("--json", action="store_true", help="machine-readable JSON output")
+
+
+def _mode_dict(m: Any) -> Dict[str, Any]:
+    return {
+        "load": m.load,
+        "energy_factor": m.energy_factor,
+        "label": m.label,
+        "signs": m.signs,
+        "half_waves": m.half_waves,
+        "stable": m.stable,
+        "angles": [float(v) for v in m.angles],
+        "transverse_reaction": m.transverse_reaction,
+    }
+
+
+def cmd_critical(args: argparse.Namespace) -> int:
+    import chainstiff as cs
+
+    chain = _chain(args)
+    f = cs.critical_force(chain, method=args.method)
+    if args.json:
+        print(json.dumps({"critical_force": f, "method": args.method, "n": chain.n}))
+    else:
+        print(f"critical force: {f:.10g}")
+    return 0
+
+
+def cmd_modes(args: argparse.Namespace) -> int:
+    import chainstiff as cs
+
+    chain = _chain(args)
+    a = cs.buckling_modes(chain, method=args.method, count=args.count)
+    if args.json:
+        out: Dict[str, Any] = {
+            "critical_force": a.critical_force,
+            "method": a.method,
+            "modes": [_mode_dict(m) for m in a.modes],
+        }
+        if a.eigenvalues is not None:
+            out["eigenvalues"] = [float(v) for v in a.eigenvalues]
+        print(json.dumps(out))
+        return 0
+    print(f"critical force: {a.critical_force:.10g}   (method {a.method}, {chain.n} links)")
+    print(f"{'#':>3}  {'load':>12}  {'energy factor':>13}  {'shape':<5} {'signs':<{max(5, chain.n)}}  "
+          f"{'half-waves':>10}  stability   angles (unit norm with fy)")
+    for i, m in enumerate(a.modes, 1):
+        ang = ", ".join(f"{v:+.4f}" for v in m.angles[:8]) + (" ..." if len(m.angles) > 8 else "")
+        print(f"{i:>3}  {m.load:>12.6g}  {m.energy_factor:>13.6g}  {m.label:<5} "
+              f"{m.signs[:40]:<{max(5, chain.n)}}  {m.half_waves:>10}  "
+              f"{'stable' if m.stable else 'unstable':<10}  ({ang}; fy {m.transverse_reaction:+.4f})")
+    if a.eigenvalues is not None:
+        print("eigenvalues of B^-1 A: " + ", ".join(f"{v:.4f}" for v in a.eigenvalues))
+    return 0
+
+
+def _curve_rows(c: Any) -> List[Dict[str, Any]]:
+    rows = []
+    for i in range(len(c)):
+        row = {
+            "dx": c.dx[i],
+            "dy": c.dy[i],
+            "fx": c.fx[i],
+            "fy": c.fy[i],
+            "axial_load": c.axial_load[i],
+            "energy": c.energy[i],
+            "stiffness": c.stiffness[i],
+            "stable": bool(c.stable[i]),
+            "label": c.labels[i],
+        }
+        for j, q in enumerate(c.angles[i]):
+            row[f"q{j + 1}"] = q
+        rows.append(row)
+    return rows
+
+
+def _event_dict(e: Any) -> Dict[str, Any]:
+    return {
+        "kind": e.kind,
+        "index": e.index,
+        "dx": e.dx,
+        "axial_load": e.axial_load,
+        "stiffness_before": e.stiffness_before,
+        "stiffness_after": e.stiffness_after,
+        "label_before": e.label_before,
+        "label_after": e.label_after,
+        "angles_before": [float(v) for v in e.angles_before],
+        "angles_after": [float(v) for v in e.angles_after],
+    }
+
+
+def cmd_curve(args: argparse.Namespace) -> int:
+    import chainstiff as cs
+
+    chain = _chain(args)
+    if args.points < 2:
+        raise CliError(f"--points must be >= 2, got {args.points}")
+    dx = np.linspace(args.dx_min, args.dx_max, args.points)
+    c = cs.force_deflection(chain, dx, follow=args.follow)
+    rows = _curve_rows(c)
+    if args.json or args.format == "json":
+        text = json.dumps(
+            {"follow": c.follow, "points": rows, "events": [_event_dict(e) for e in c.events]},
+            default=float,
+        )
+    else:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(rows[0].keys()), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.12g}" if isinstance(v, float) else v) for k, v in r.items()})
+        text = buf.getvalue().rstrip("\n")
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    else:
+        print(text)
+    for e in c.events:
+        print(f"event: {e!r}", file=sys.stderr)
+    if args.plot:
+        from . import plot
+
+        fig, _ = plot.curve(c)
+        fig.savefig(args.plot, dpi=120)
+        print(f"plot written to {args.plot}", file=sys.stderr)
+    return 0
+
+
+def _read_designs(path: str) -> List[Dict[str, Any]]:
+    """Reads a design table: columns L1..Ln and k1..kn (shorter chains leave cells empty),
+    or two columns ``lengths`` and ``stiffness`` holding ``;``-separated lists."""
+    try:
+        fh = open(path, newline="", encoding="utf-8")
+    except OSError as e:
+        raise CliError(f"cannot read {path}: {e.strerror}") from None
+    with fh:
+        reader = csv.DictReader(fh)
+        fields = [f.strip() for f in (reader.fieldnames or [])]
+        lcols = sorted((f for f in fields if f[:1] in "Ll" and f[1:].isdigit()), key=lambda f: int(f[1:]))
+        kcols = sorted((f for f in fields if f[:1] in "Kk" and f[1:].isdigit()), key=lambda f: int(f[1:]))
+        listed = "lengths" in fields and "stiffness" in fields
+        if not listed and not (lcols and kcols):
+            raise CliError(
+                f"{path}: expected columns L1..Ln and k1..kn, or 'lengths' and 'stiffness' "
+                f"(';'-separated lists); got {fields}"
+            )
+        designs = []
+        for line, raw in enumerate(reader, start=2):
+            row = {k.strip(): (v or "").strip() for k, v in raw.items() if k is not None}
+            try:
+                if listed:
+                    lengths = _floats(row["lengths"], "lengths")
+                    stiffness = _floats(row["stiffness"], "stiffness")
+                else:
+                    lengths = [float(row[c]) for c in lcols if row.get(c, "") != ""]
+                    stiffness = [float(row[c]) for c in kcols if row.get(c, "") != ""]
+                designs.append({"line": line, "lengths": lengths, "stiffness": stiffness, "error": None})
+            except (ValueError, CliError) as e:
+                designs.append({"line": line, "lengths": [], "stiffness": [], "error": f"not a number: {e}"})
+    return designs
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import chainstiff as cs
+
+    designs = _read_designs(args.designs)
+    if not designs:
+        raise CliError(f"{args.designs}: no designs")
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        tqdm = None
+    nmax = max((len(d["lengths"]) for d in designs), default=0)
+    it: Any = designs
+    if tqdm is not None and not args.no_progress:
+        it = tqdm(designs, desc="designs", unit="design", file=sys.stderr)
+    bad = 0
+    out_rows = []
+    for d in it:
+        row: Dict[str, Any] = {"line": d["line"], "n": len(d["lengths"])}
+        err = d["error"]
+        if err is None:
+            try:
+                chain = cs.Chain(d["lengths"], d["stiffness"])
+                a = cs.buckling_modes(chain, method=args.method, count=1)
+                m = a.modes[0]
+                row.update(
+                    critical_force=f"{a.critical_force:.12g}", label=m.label, signs=m.signs,
+                    half_waves=m.half_waves,
+                )
+                for j in range(nmax):
+                    row[f"q{j + 1}"] = f"{m.angles[j]:.8g}" if j < chain.n else ""
+            except ValueError as e:
+                err = str(e)
+        if err is not None:
+            bad += 1
+            row["error"] = err
+            print(f"{args.designs}:{d['line']}: {err}", file=sys.stderr)
+        out_rows.append(row)
+    fields = ["line", "n", "critical_force", "label", "signs", "half_waves"]
+    fields += [f"q{j + 1}" for j in range(nmax)] + ["error"]
+    fh = open(args.out, "w", newline="", encoding="utf-8") if args.out else sys.stdout
+    try:
+        w = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n")
+        w.writeheader()
+        w.writerows(out_rows)
+    finally:
+        if fh is not sys.stdout:
+            fh.close()
+    print(
+        f"{len(designs) - bad} designs computed, {bad} bad rows"
+        + (f"; results in {args.out}" if args.out else ""),
+        file=sys.stderr,
+    )
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run
+
+    return run(out=args.out, plots=not args.no_plots)
+
+
+EPILOG = {
+    "critical": "example:\n  chainstiff critical --lengths 1,1,1,1 --stiffness 1,1,1,1\n"
+    "  chainstiff critical --lengths 1,1,1 --stiffness 0,1,1 --json",
+    "modes": "example:\n  chainstiff modes --lengths 1,1,1,1 --stiffness 1 --method paper",
+    "curve": "example:\n  chainstiff curve --lengths 1,1,1,1 --stiffness 1 "
+    "--initial-angles -0.2417,0.6821,-0.7958,0.5170 --dx-max 1.2 --points 121 --plot z.png",
+    "sweep": "example:\n  chainstiff sweep designs.csv --out results.csv\n\n"
+    "designs.csv has a header with columns L1..Ln and k1..kn (a shorter chain leaves its\n"
+    "trailing cells empty), or columns 'lengths' and 'stiffness' with ';'-separated lists.",
+    "demo": "example:\n  chainstiff demo --out ./chainstiff-demo",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="chainstiff",
+        description="Buckling, equilibria and force-deflection curves of compliant planar serial chains.",
+        epilog="run 'chainstiff COMMAND --help' for a command's options and an example",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    fmt = argparse.RawDescriptionHelpFormatter
+    methods = ["auto", "paper", "dense", "banded"]
+
+    s = sub.add_parser("critical", help="critical force of a straight chain", epilog=EPILOG["critical"],
+                       formatter_class=fmt)
+    _add_chain_args(s)
+    s.add_argument("--method", default="auto", choices=methods)
+    s.set_defaults(func=cmd_critical)
+
+    s = sub.add_parser("modes", help="buckling modes of a straight chain", epilog=EPILOG["modes"],
+                       formatter_class=fmt)
+    _add_chain_args(s)
+    s.add_argument("--method", default="auto", choices=methods)
+    s.add_argument("--count", type=int, default=None, help="number of modes (lowest first)")
+    s.set_defaults(func=cmd_modes)
+
+    s = sub.add_parser("curve", help="force-deflection curve (CSV or JSON)", epilog=EPILOG["curve"],
+                       formatter_class=fmt)
+    _add_chain_args(s, initial=True)
+    s.add_argument("--dx-min", type=float, default=0.0, help="first tip deflection (default 0)")
+    s.add_argument("--dx-max", type=float, required=True, help="last tip deflection")
+    s.add_argument("--points", type=int, default=101, help="number of points (default 101)")
+    s.add_argument("--follow", default="stable", choices=["stable", "global"])
+    s.add_argument("--format", default="csv", choices=["csv", "json"])
+    s.add_argument("--out", default=None, help="write the table to this file instead of stdout")
+    s.add_argument("--plot", default=None, help="also draw the curve into this PNG file")
+    s.set_defaults(func=cmd_curve)
+
+    s = sub.add_parser("sweep", help="critical force and first mode of many designs from a CSV",
+                       epilog=EPILOG["sweep"], formatter_class=fmt)
+    s.add_argument("designs", help="CSV file, one design per row")
+    s.add_argument("--out", default=None, help="results CSV (default: stdout)")
+    s.add_argument("--method", default="auto", choices=methods)
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("demo", help="reproduce the paper's headline numbers and figures",
+                       epilog=EPILOG["demo"], formatter_class=fmt)
+    s.add_argument("--out", default="chainstiff-demo", help="folder for the PNG figures")
+    s.add_argument("--no-plots", action="store_true", help="numbers only, no figures")
+    s.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return int(args.func(args))
+    except (CliError, ValueError, ArithmeticError, ImportError) as e:
+        print(f"chainstiff {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:  # pragma: no cover - e.g. piped into head
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
