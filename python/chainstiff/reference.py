@@ -1115,6 +1115,10 @@ def _quasi_buckling(dx: np.ndarray, stiff: np.ndarray, stable: np.ndarray, angle
     m = dx.shape[0]
     brk = set(int(b) for b in breaks)
     flag = np.zeros(m, dtype=bool)
+    flag_ok = np.asarray(stable, dtype=bool) & np.isfinite(stiff)
+    for b in brk:
+        if 0 <= b < m:
+            flag_ok[b] = False
     for i in range(m):
         si = stiff[i]
         if not (stable[i] and np.isfinite(si) and si > 0):
@@ -1141,11 +1145,21 @@ def _quasi_buckling(dx: np.ndarray, stiff: np.ndarray, stable: np.ndarray, angle
             s = i + int(np.argmin(slopes)) + 1
         else:
             s = i
+        # before / after: half a window either side of the steepest fall, within the stretch
+        lo, hi = i, j
+        while lo > 0 and flag_ok[lo - 1] and dx[s] - dx[lo - 1] <= 0.5 * window + 1e-12:
+            lo -= 1
+        while lo < s and dx[s] - dx[lo] > 0.5 * window + 1e-12:
+            lo += 1
+        while hi + 1 < m and flag_ok[hi + 1] and dx[hi + 1] - dx[s] <= 0.5 * window + 1e-12:
+            hi += 1
+        while hi > s and dx[hi] - dx[s] > 0.5 * window + 1e-12:
+            hi -= 1
         events.append(Event(
             kind="quasi-buckling", index=int(s), dx=float(dx[s]), axial_load=float(axial[s]),
-            stiffness_before=float(stiff[i]), stiffness_after=float(np.min(stiff[i:j + 1])),
-            angles_before=angles[i], angles_after=angles[j],
-            label_before=labels[i], label_after=labels[j],
+            stiffness_before=float(stiff[lo]), stiffness_after=float(stiff[hi]),
+            angles_before=angles[lo], angles_after=angles[hi],
+            label_before=labels[lo], label_after=labels[hi],
         ))
         i = j + 1
     return events
@@ -1273,6 +1287,24 @@ def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
     return rows, events
 
 
+def _continues(c: _Chain, q: np.ndarray, F: np.ndarray, d0: float, d1: float, dy: float,
+               q1: np.ndarray) -> bool:
+    """True if continuation from ``(q, F)`` at ``d0`` reaches the state ``q1`` at ``d1``."""
+    n = c.n
+    sumL = float(np.sum(c.L))
+    steps = max(1, int(math.ceil(abs(d1 - d0) / (0.01 * sumL))))
+    for s in range(1, steps + 1):
+        d = d0 + (d1 - d0) * s / steps
+        tgt = _target(c, d, dy)
+        H, J = _hessian(c, q, F)
+        dt = tgt - _tip(c.L, q)
+        tang = _solve(_kkt_matrix(H, J), np.concatenate([np.zeros(n), dt]))
+        q, F, ok = _kkt_newton(c, tgt, q + tang[:n], F + tang[n:], maxit=30)
+        if not ok:
+            return False
+    return float(np.max(np.abs(q - q1))) < 1e-6
+
+
 def _follow_global(c: _Chain, dxs: np.ndarray, dy: float):
     rows = []
     events: List[Event] = []
@@ -1289,10 +1321,9 @@ def _follow_global(c: _Chain, dxs: np.ndarray, dy: float):
             kind = None
             if lb == "straight" and la != "straight":
                 kind = "bifurcation"
-            elif _label_letters(lb) != _label_letters(la):
-                kind = "buckling"
-            elif lb != la:
-                kind = "snap"
+            elif lb != "straight" and not _continues(c, prev[0], prev[1], float(dxs[i - 1]),
+                                                     float(d), dy, row[0]):
+                kind = _jump_event_kind(lb, la)
             if kind is not None:
                 load = float(critical_force(c)) if kind == "bifurcation" else float(-prev[1][0])
                 events.append(Event(kind=kind, index=i, dx=float(d), axial_load=load,
