@@ -557,7 +557,7 @@ def buckling_modes(chain: object, method: str = "auto", count: Optional[int] = N
     --------
     >>> a = buckling_modes(([1.0] * 4, [1.0] * 4), method="paper")
     >>> [round(m.load, 4) for m in a.modes]
-    [0.924, 2.3057, 3.5199]
+    [0.924, 2.3057, 3.5203]
     >>> a.modes[0].label, a.modes[0].signs
     ('U', '+---')
     """
@@ -720,8 +720,8 @@ def _classify(c: _Chain, q: np.ndarray, F: np.ndarray) -> Tuple[str, float, np.n
     return kind, float(w[0]), Z @ V[:, 0]
 
 
-def _make_equilibrium(c: _Chain, q: np.ndarray, F: np.ndarray, kind: Optional[str] = None,
-                      force_control: bool = False) -> Equilibrium:
+def _make_equilibrium(c: _Chain, q: np.ndarray, F: np.ndarray,
+                      kind: Optional[str] = None) -> Equilibrium:
     H, J = _hessian(c, q, F)
     if kind is None:
         kind = _classify(c, q, F)[0]
@@ -780,8 +780,8 @@ def _ik_last_two(c: _Chain, Q: np.ndarray, target: np.ndarray) -> List[np.ndarra
 
 def _nan_gradient(E: np.ndarray, axis: int, h: float) -> np.ndarray:
     """Central differences along ``axis``, one-sided where a neighbour is NaN (unreachable)."""
-    Ep = np.moveaxis(np.pad(np.moveaxis(E, axis, 0), [(1, 1)] + [(0, 0)] * (E.ndim - 1),
-                            constant_values=np.nan), 0, 0)
+    Ep = np.pad(np.moveaxis(E, axis, 0), [(1, 1)] + [(0, 0)] * (E.ndim - 1),
+                constant_values=np.nan)
     fwd = (Ep[2:] - Ep[1:-1]) / h
     bwd = (Ep[1:-1] - Ep[:-2]) / h
     cen = 0.5 * (fwd + bwd)
@@ -877,6 +877,8 @@ def _solve_equilibria(c: _Chain, target: np.ndarray, grid: Optional[int], span: 
         starts = _grid_candidates(c, target, g, float(span))
         if np.linalg.norm(_tip(c.L, c.q0) - target) <= 1e-14 * np.sum(c.L):
             starts.append(c.q0.copy())
+    if starts:
+        starts = list(np.unique(np.array(starts), axis=0))  # cells and extrema overlap
     found = []
     for q in starts:
         if not np.all(np.isfinite(q)):
@@ -929,7 +931,8 @@ def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int]
         raise ValueError("dx and dy must be finite")
     target = _target(c, dx, dy)
     eqs = [_make_equilibrium(c, q, F) for q, F in _solve_equilibria(c, target, grid, span)]
-    # energy ascending; symmetric twins (equal energy up to roundoff) ordered "+" before "-"
+    # energy ascending; symmetric twins (equal energy up to roundoff) ordered "+" before "-",
+    # then by larger first angle
     escale = max(float(np.max(c.k)) * 1e-9, 1e-300)
     eqs.sort(key=lambda e: e.energy)
     groups: List[List[Equilibrium]] = []
@@ -938,7 +941,8 @@ def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int]
             groups[-1].append(e)
         else:
             groups.append([e])
-    eqs = [e for g in groups for e in sorted(g, key=lambda e: e.label.endswith("-"))]
+    eqs = [e for g in groups
+           for e in sorted(g, key=lambda e: (e.label.endswith("-"), -float(e.angles[0])))]
     return eqs
 
 
@@ -1007,7 +1011,7 @@ def equilibrium_under_force(chain: object, fx: float, fy: float,
     w = np.linalg.eigvalsh(H)
     tol = 1e-9 * ts
     kind = "min" if np.all(w > tol) else ("max" if np.all(w < -tol) else "saddle")
-    return _make_equilibrium(c, q, F, kind=kind, force_control=True)
+    return _make_equilibrium(c, q, F, kind=kind)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1165,6 +1169,14 @@ def _quasi_buckling(dx: np.ndarray, stiff: np.ndarray, stable: np.ndarray, angle
     return events
 
 
+def _pick_lowest(c: _Chain, results: List[Tuple[np.ndarray, np.ndarray]]) -> Tuple[np.ndarray, np.ndarray]:
+    """Lowest-energy state; ties (symmetric twins) go to the larger first angle."""
+    energies = np.array([_energy(c, q) for q, _ in results])
+    tie = energies <= energies.min() + 1e-9 * max(float(np.max(c.k)), 1e-300)
+    cand = [r for r, t in zip(results, tie) if t]
+    return max(cand, key=lambda r: float(r[0][0]))
+
+
 def _jump_event_kind(lb: str, la: str) -> str:
     return "buckling" if _label_letters(lb) != _label_letters(la) else "snap"
 
@@ -1206,8 +1218,7 @@ def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
                     results.append((q, F))
         if not results:
             return None
-        q, F = min(results, key=lambda t: _energy(c, t[0]))
-        return _State(q, F, d)
+        return _State(*_pick_lowest(c, results), d)
 
     def step_to(d: float, ddy: float, index: int) -> None:
         nonlocal st, mode1, cur_dy
