@@ -382,10 +382,6 @@ def _equilibrium_label(c: _Chain, q: np.ndarray) -> str:
     return letters + ("+" if first > 0 else "-")
 
 
-def _label_letters(label: str) -> str:
-    return label.rstrip("+-")
-
-
 # --------------------------------------------------------------------------------------------
 # buckling of the straight chain (section 4)
 # --------------------------------------------------------------------------------------------
@@ -1177,8 +1173,11 @@ def _pick_lowest(c: _Chain, results: List[Tuple[np.ndarray, np.ndarray]]) -> Tup
     return max(cand, key=lambda r: float(r[0][0]))
 
 
-def _jump_event_kind(lb: str, la: str) -> str:
-    return "buckling" if _label_letters(lb) != _label_letters(la) else "snap"
+def _jump_event_kind(branch_continues: bool) -> str:
+    """Kind of a loss of stability: ``"buckling"`` when the followed branch goes on past the
+    critical point as an unstable equilibrium (a bifurcation: another branch takes over),
+    ``"snap"`` when it ends there (a fold in the deflection: snap-through)."""
+    return "buckling" if branch_continues else "snap"
 
 
 def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
@@ -1267,6 +1266,7 @@ def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
                 Fp = st.F + tang[n:]
                 qn, Fn, ok = _kkt_newton(c, tgt, qp, Fp, maxit=30)
                 good = ok and float(np.max(np.abs(qn - qp))) <= 0.1 + 2.0 * float(np.max(np.abs(tang[:n])))
+                branch_continues = good
                 if good:
                     kind = _classify(c, qn, Fn)[0]
                     good = kind == "min"
@@ -1284,7 +1284,7 @@ def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
                     raise ConvergenceError(f"no stable equilibrium found near dx={dn}")
                 la = _equilibrium_label(c, new.q)
                 events.append(Event(
-                    kind=_jump_event_kind(lb, la), index=index, dx=float(dn),
+                    kind=_jump_event_kind(branch_continues), index=index, dx=float(dn),
                     axial_load=float(-st.F[0]), stiffness_before=sb,
                     stiffness_after=_curve_stiffness(c, new.q, new.F, la),
                     angles_before=st.q, angles_after=new.q, label_before=lb, label_after=la))
@@ -1299,8 +1299,9 @@ def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
 
 
 def _continues(c: _Chain, q: np.ndarray, F: np.ndarray, d0: float, d1: float, dy: float,
-               q1: np.ndarray) -> bool:
-    """True if continuation from ``(q, F)`` at ``d0`` reaches the state ``q1`` at ``d1``."""
+               q1: np.ndarray) -> Tuple[bool, bool]:
+    """Continuation of ``(q, F)`` from ``d0`` to ``d1``: (whether it reaches the state ``q1``,
+    whether the branch exists up to ``d1`` at all)."""
     n = c.n
     sumL = float(np.sum(c.L))
     steps = max(1, int(math.ceil(abs(d1 - d0) / (0.01 * sumL))))
@@ -1312,8 +1313,8 @@ def _continues(c: _Chain, q: np.ndarray, F: np.ndarray, d0: float, d1: float, dy
         tang = _solve(_kkt_matrix(H, J), np.concatenate([np.zeros(n), dt]))
         q, F, ok = _kkt_newton(c, tgt, q + tang[:n], F + tang[n:], maxit=30)
         if not ok:
-            return False
-    return float(np.max(np.abs(q - q1))) < 1e-6
+            return False, False
+    return float(np.max(np.abs(q - q1))) < 1e-6, True
 
 
 def _follow_global(c: _Chain, dxs: np.ndarray, dy: float):
@@ -1332,9 +1333,11 @@ def _follow_global(c: _Chain, dxs: np.ndarray, dy: float):
             kind = None
             if lb == "straight" and la != "straight":
                 kind = "bifurcation"
-            elif lb != "straight" and not _continues(c, prev[0], prev[1], float(dxs[i - 1]),
-                                                     float(d), dy, row[0]):
-                kind = _jump_event_kind(lb, la)
+            elif lb != "straight":
+                reached, exists = _continues(c, prev[0], prev[1], float(dxs[i - 1]), float(d), dy,
+                                             row[0])
+                if not reached:
+                    kind = _jump_event_kind(exists)
             if kind is not None:
                 load = float(critical_force(c)) if kind == "bifurcation" else float(-prev[1][0])
                 events.append(Event(kind=kind, index=i, dx=float(d), axial_load=load,
