@@ -18,11 +18,11 @@ from ._equilibrium import __all__ as _equilibrium_all
 __version__ = "0.1.0"
 
 
-def __getattr__(name: str):  # lazy: the NumPy reference is only loaded when asked for
-    if name == "reference":
+def __getattr__(name: str):  # lazy: reference and plot load only when asked for
+    if name in ("reference", "plot"):
         import importlib
 
-        return importlib.import_module(".reference", __name__)
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'chainstiff' has no attribute {name!r}")
 
 
