@@ -1,3 +1,305 @@
-"""Placeholder; filled in by its issue."""
+"""Equilibria, force control, tip stiffness and force-deflection curves (DESIGN §3-4).
 
-__all__: list = []
+Thin wrappers over the Rust core (:mod:`chainstiff._core`): the core validates and computes,
+this module only builds the result objects of :mod:`chainstiff._results`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from . import _core
+from ._results import Curve, Equilibrium, Event
+
+__all__ = [
+    "equilibria",
+    "equilibrium_under_force",
+    "tip_stiffness",
+    "force_deflection",
+    "force_deflection_curves",
+]
+
+_FOLLOW = ("stable", "global")
+
+
+def _chain(chain: object) -> "_core.Chain":
+    if isinstance(chain, _core.Chain):
+        return chain
+    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3):
+        return _core.Chain(*chain)
+    raise _core.InvalidInputError(
+        "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "
+        f"got {type(chain).__name__}"
+    )
+
+
+def _follow(follow: object) -> str:
+    if not isinstance(follow, str) or follow not in _FOLLOW:
+        raise _core.InvalidInputError(
+            f"follow must be one of {', '.join(repr(f) for f in _FOLLOW)}, got {follow!r}"
+        )
+    return follow
+
+
+def _grid(grid: object) -> Optional[int]:
+    if grid is None:
+        return None
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)):
+        raise _core.InvalidInputError(f"grid must be an integer >= 3 or None, got {grid!r}")
+    return int(grid)
+
+
+def _float(name: str, v: object) -> float:
+    try:
+        f = float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise _core.InvalidInputError(f"{name} must be a number, got {v!r}") from None
+    return f
+
+
+def _equilibrium(t: tuple) -> Equilibrium:
+    q, fx, fy, energy, kind, label, dx, dy, ks = t
+    return Equilibrium(
+        angles=q, fx=fx, fy=fy, axial_load=-fx, energy=energy, kind=kind,
+        stable=(kind == "min"), label=label, dx=dx, dy=dy, tip_stiffness=ks,
+    )
+
+
+def _event(t: tuple) -> Event:
+    kind, index, dx, load, sb, sa, qb, qa, lb, la = t
+    return Event(
+        kind=kind, index=int(index), dx=dx, axial_load=load, stiffness_before=sb,
+        stiffness_after=sa, angles_before=qb, angles_after=qa, label_before=lb, label_after=la,
+    )
+
+
+def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int] = None,
+               span: float = math.pi) -> List[Equilibrium]:
+    """All equilibria found at the tip displacement ``(dx, dy)``, lowest energy first.
+
+    The paper's energy method (sections 2-3): the first ``n - 2`` angles are scanned over
+    ``q0_i + linspace(-span, span, grid)``; the last two follow from two-link inverse kinematics
+    (eq. 9) on both elbow branches; grid points near stationary points of the reduced energy
+    (minima, maxima and saddle cells) are polished by Newton on the KKT system
+    ``k (q - q0) = J^T F``, ``tip(q) = tip(q0) + (-dx, dy)``. Each equilibrium is classified by
+    the eigenvalues of the reduced Hessian ``Z^T H Z`` (``"min"`` = stable under displacement
+    control).
+
+    Parameters
+    ----------
+    chain : Chain or tuple
+        The chain, ``n <= 6`` (for longer chains use ``force_deflection(follow="stable")``).
+    dx, dy : float
+        Tip displacement: ``dx = x0 - x`` (positive toward the base), ``dy = y - y0``.
+    grid : int, optional
+        Points per scanned angle (>= 3); default 361, 121, 41, 21 for n = 3, 4, 5, 6.
+    span : float
+        Half-width of the scanned range around ``q0`` (radians, > 0).
+
+    Returns
+    -------
+    list of Equilibrium
+        Lowest energy first; symmetric twins ``"+"`` before ``"-"``.
+
+    Raises
+    ------
+    InvalidInputError
+        Bad arguments, or ``n > 6``.
+    UnreachableError
+        The target is out of the chain's reach.
+
+    Examples
+    --------
+    >>> import chainstiff as cs
+    >>> eqs = cs.equilibria(cs.Chain([1, 1, 1], [0, 1, 1]), 0.01)
+    >>> [e.label for e in eqs]
+    ['U+', 'U-', 'Z+', 'Z-']
+    >>> [e.stable for e in eqs]
+    [True, True, False, False]
+    >>> round(eqs[0].axial_load, 3)
+    1.003
+    """
+    c = _chain(chain)
+    out = _core.equilibria(c, _float("dx", dx), _float("dy", dy), _grid(grid),
+                           _float("span", span))
+    return [_equilibrium(t) for t in out]
+
+
+def equilibrium_under_force(chain: object, fx: float, fy: float,
+                            start: Optional[Sequence[float]] = None) -> Equilibrium:
+    """Equilibrium under a given tip force (force control, the tip is free).
+
+    Solves ``k (q - q0) = J(q)^T F`` by Newton with a line search on the residual, from
+    ``start`` (default ``q0``). ``kind`` is ``"min"`` (stable) when the Hessian ``H`` of the
+    potential ``E - F . tip`` is positive definite, ``"max"`` when negative definite, else
+    ``"saddle"``.
+
+    Parameters
+    ----------
+    chain : Chain or tuple
+    fx, fy : float
+        Tip force in the base frame (compression: ``fx < 0``).
+    start : array_like, shape (n,), optional
+        Starting angles of the iteration.
+
+    Returns
+    -------
+    Equilibrium
+
+    Raises
+    ------
+    ConvergenceError
+        No equilibrium found within 100 iterations.
+
+    Examples
+    --------
+    >>> import chainstiff as cs
+    >>> e = cs.equilibrium_under_force(cs.Chain([1, 1], [1, 1], [0.3, -0.6]), -0.1, 0.0)
+    >>> e.kind, round(e.axial_load, 3)
+    ('min', 0.1)
+    """
+    c = _chain(chain)
+    return _equilibrium(_core.equilibrium_under_force(c, _float("fx", fx), _float("fy", fy),
+                                                      start))
+
+
+def tip_stiffness(chain: object, angles: Sequence[float], fx: float, fy: float) -> np.ndarray:
+    """Tip stiffness ``dF / d tip`` (2 x 2) of a loaded configuration.
+
+    From the KKT sensitivities ``[[H, -J^T], [J, 0]] [dq; dF] = [0; I]`` (valid with passive
+    joints): rows ``fx, fy``, columns ``x, y``. NaN where the KKT matrix is singular (e.g. a
+    straight chain). ``d axial_load / d dx`` at fixed ``dy`` is entry ``[0, 0]``.
+
+    Examples
+    --------
+    >>> import math, chainstiff as cs
+    >>> a = math.pi / 6
+    >>> K = cs.tip_stiffness(cs.Chain([1, 1], [0, 1], [a, -2 * a]), [a, -2 * a], 0.0, 0.0)
+    >>> K.shape
+    (2, 2)
+    """
+    c = _chain(chain)
+    return _core.tip_stiffness(c, angles, _float("fx", fx), _float("fy", fy))
+
+
+def _curve(t: tuple, follow: str) -> Curve:
+    dx, dy, fx, fy, energy, angles, stiff, stable, labels, events = t
+    return Curve(
+        dx=dx, dy=dy, fx=fx, fy=fy, axial_load=-np.asarray(fx), energy=energy, angles=angles,
+        stiffness=stiff, stable=stable, labels=tuple(labels),
+        events=tuple(_event(e) for e in events), follow=follow,
+    )
+
+
+def force_deflection(chain: object, dx_values: Sequence[float], follow: str = "stable", *,
+                     dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
+                     quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> Curve:
+    """Force-deflection curve of a displacement sweep ``dx_values`` at fixed ``dy``.
+
+    Parameters
+    ----------
+    chain : Chain or tuple
+    dx_values : array_like, 1-D
+        Finite, strictly increasing tip deflections ``x0 - x``.
+    follow : {"stable", "global"}
+        ``"stable"`` (any n): continuation from the unloaded shape (``q0``, ``F = 0`` at
+        ``dx = 0``) with a KKT-tangent predictor and a Newton corrector; where the followed
+        equilibrium stops being stable (fold, or an eigenvalue of ``Z^T H Z`` crossing zero) the
+        state jumps to the nearby stable branch (perturbation along the critical eigenvector
+        and energy minimisation on the constraint) and a ``"buckling"`` (label letters change,
+        e.g. Z -> U) or ``"snap"`` (same letters) event is recorded. A straight chain leaves the
+        straight shape along its first buckling mode (``"bifurcation"`` at the first
+        ``dx > 0``, ``axial_load`` = the critical force). ``"global"`` (n <= 6): the
+        lowest-energy equilibrium of :func:`equilibria` at each point.
+    dy : float
+        Transverse tip displacement, constant over the sweep.
+    grid, span : optional
+        Grid of the ``"global"`` policy (see :func:`equilibria`).
+    quasi_ratio, quasi_window : float
+        Quasi-buckling: a stable stretch where the tangent stiffness falls by a factor
+        ``>= quasi_ratio`` within ``quasi_window * sum(L)`` of dx (one event per collapse,
+        at its steepest fall). Defaults 5 and 0.05.
+
+    Returns
+    -------
+    Curve
+        Per point ``dx, dy, fx, fy, axial_load, energy, angles, stiffness`` (``d axial_load /
+        d dx`` from the KKT sensitivities; ``inf`` for a straight state), ``stable``,
+        ``labels``; and ``events``.
+
+    Raises
+    ------
+    InvalidInputError
+        Bad arguments (``dx_values`` not finite or not strictly increasing names the index).
+    UnreachableError
+        A target out of reach.
+    ConvergenceError
+        No stable equilibrium could be followed.
+
+    Examples
+    --------
+    >>> import numpy as np, chainstiff as cs
+    >>> c = cs.force_deflection(cs.Chain([1, 1], [0, 1]), np.linspace(0.0, 0.5, 11))
+    >>> [e.kind for e in c.events], round(c.events[0].axial_load, 6)
+    (['bifurcation'], 2.0)
+    """
+    c = _chain(chain)
+    f = _follow(follow)
+    t = _core.force_deflection(c, dx_values, f, _float("dy", dy), _grid(grid),
+                               _float("span", span), _float("quasi_ratio", quasi_ratio),
+                               _float("quasi_window", quasi_window))
+    return _curve(t, f)
+
+
+def force_deflection_curves(lengths: object, stiffness: object, initial_angles: object = None,
+                            dx_values: object = None, follow: str = "stable", *,
+                            dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
+                            quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> List[Curve]:
+    """Force-deflection curves of many chains on one sweep, in parallel (GIL released).
+
+    Parameters
+    ----------
+    lengths, stiffness : array_like, shape (B, n)
+        One chain per row.
+    initial_angles : array_like, shape (B, n), optional
+        Unloaded shapes (default: straight).
+    dx_values : array_like, shape (m,)
+        The common sweep (finite, strictly increasing).
+    follow, dy, grid, span, quasi_ratio, quasi_window
+        As in :func:`force_deflection`.
+
+    Returns
+    -------
+    list of Curve
+        One per row, the same numbers as :func:`force_deflection` whatever the thread count.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the argument and the bad row.
+
+    Examples
+    --------
+    >>> import numpy as np, chainstiff as cs
+    >>> L = np.ones((2, 3)); k = np.array([[0, 1, 1], [1, 1, 1.0]])
+    >>> q0 = np.array([[-0.3, 0.5, 0.4], [0.2, -0.4, 0.3]])
+    >>> cs = cs.force_deflection_curves(L, k, q0, np.linspace(0, 0.3, 4))
+    >>> [len(c) for c in cs]
+    [4, 4]
+    """
+    if dx_values is None:
+        raise _core.InvalidInputError("dx_values is required")
+    f = _follow(follow)
+    t = _core.force_deflection_curves(lengths, stiffness, initial_angles, dx_values, f,
+                                      _float("dy", dy), _grid(grid), _float("span", span),
+                                      _float("quasi_ratio", quasi_ratio),
+                                      _float("quasi_window", quasi_window))
+    dx, dy_, fx, fy, energy, angles, stiff, stable, labels, events = t
+    return [
+        _curve((dx[b], dy_[b], fx[b], fy[b], energy[b], angles[b], stiff[b], stable[b],
+                labels[b], events[b]), f)
+        for b in range(dx.shape[0])
+    ]

@@ -1,0 +1,630 @@
+//! Force-deflection curves: displacement sweeps `dx_0 < dx_1 < ...` at fixed `dy` (DESIGN §4).
+//!
+//! `Stable`: continuation from the unloaded shape (`q0`, `F = 0` at `dx = 0`), KKT-tangent
+//! predictor and Newton corrector, substeps of at most `hmax * sum L`, halved down to
+//! `hmin * sum L`. A substep is accepted when Newton converges close to the prediction and the
+//! new state is a strict minimum (`Z^T H Z` positive definite). When no substep can be
+//! accepted (a fold, or an eigenvalue crossing zero) the state jumps: from the last stable
+//! state perturbed by `±0.02` along the critical direction `Z w` (and unperturbed), the energy
+//! is minimised on the constraint; the lowest-energy stable result wins (symmetric twins: the
+//! larger first angle), and a `buckling` or `snap` event is recorded. A straight chain leaves
+//! the straight shape along its lowest buckling mode (`bifurcation`).
+//!
+//! `Global`: the lowest-energy equilibrium of the grid search at each `dx` (`n <= 6`); a jump
+//! event where continuation from the previous point does not reach the new one.
+
+use nalgebra::Vector2;
+use rayon::prelude::*;
+
+use super::descent::constrained_min;
+use super::events::{jump_kind, quasi_buckling, Event, EventKind};
+use super::grid::{resolve_grid, solve_equilibria, GridOptions};
+use super::straight::{lowest_mode, Mode1};
+use super::{check_finite, check_reach, kkt, reduced, target, Kind};
+use crate::chain::Chain;
+use crate::error::{Error, Result};
+use crate::kinematics::{energy, tip};
+use crate::shape::equilibrium_label;
+
+/// Which equilibrium a curve follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Follow {
+    Stable,
+    Global,
+}
+
+impl Follow {
+    /// Parses `"stable"` / `"global"`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "stable" => Ok(Follow::Stable),
+            "global" => Ok(Follow::Global),
+            _ => Err(Error::invalid(
+                "follow",
+                None,
+                format!("must be \"stable\" or \"global\", got {s:?}"),
+            )),
+        }
+    }
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Follow::Stable => "stable",
+            Follow::Global => "global",
+        }
+    }
+}
+
+/// Tunables of curves and their events (lengths relative to `sum L`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurveOptions {
+    /// Grid of the `Global` policy and of the last-resort search of a jump (`n <= 6`).
+    pub grid: GridOptions,
+    /// Quasi-buckling: the stiffness falls by at least this factor ...
+    pub quasi_ratio: f64,
+    /// ... within this dx window (times `sum L`).
+    pub quasi_window: f64,
+    /// Largest continuation substep (times `sum L`).
+    pub hmax: f64,
+    /// Smallest substep before a jump is declared (times `sum L`).
+    pub hmin: f64,
+}
+
+impl Default for CurveOptions {
+    fn default() -> Self {
+        CurveOptions {
+            grid: GridOptions::default(),
+            quasi_ratio: 5.0,
+            quasi_window: 0.05,
+            hmax: 0.01,
+            hmin: 1e-5,
+        }
+    }
+}
+
+/// One point of a curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurvePoint {
+    pub dx: f64,
+    pub dy: f64,
+    pub f: Vector2<f64>,
+    pub energy: f64,
+    pub q: Vec<f64>,
+    pub stable: bool,
+    pub label: String,
+    /// Tangent stiffness `d axial_load / d dx` from the KKT sensitivities (`inf` for a
+    /// straight state, NaN where the KKT matrix is singular).
+    pub stiffness: f64,
+}
+
+/// A force-deflection curve and its events (sorted by index).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    pub points: Vec<CurvePoint>,
+    pub events: Vec<Event>,
+    pub follow: Follow,
+}
+
+fn curve_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>, label: &str) -> f64 {
+    if label == "straight" {
+        return f64::INFINITY;
+    }
+    kkt::kkt_stiffness(chain, q, f)[(0, 0)]
+}
+
+#[derive(Clone)]
+struct State {
+    q: Vec<f64>,
+    f: Vector2<f64>,
+    d: f64,
+}
+
+struct Row {
+    q: Vec<f64>,
+    f: Vector2<f64>,
+    label: String,
+    stiffness: f64,
+    stable: bool,
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+}
+
+/// Lowest-energy state; ties (symmetric twins, `1e-9 max k`) go to the larger first angle.
+fn pick_lowest(chain: &Chain, results: Vec<(Vec<f64>, Vector2<f64>)>) -> (Vec<f64>, Vector2<f64>) {
+    let en: Vec<f64> = results.iter().map(|(q, _)| energy(chain, q)).collect();
+    let emin = en.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+    let kmax = chain.stiffness().iter().fold(0.0f64, |a, &b| a.max(b));
+    let tie = emin + 1e-9 * kmax.max(1e-300);
+    let mut best: Option<(Vec<f64>, Vector2<f64>)> = None;
+    for (r, e) in results.into_iter().zip(en) {
+        if e <= tie {
+            match &best {
+                Some(b) if b.0[0] >= r.0[0] => {}
+                _ => best = Some(r),
+            }
+        }
+    }
+    // results is non-empty at every call site; emin is then attained
+    best.unwrap_or_else(|| (chain.initial_angles().to_vec(), Vector2::zeros()))
+}
+
+struct Stable<'a> {
+    chain: &'a Chain,
+    opts: CurveOptions,
+    st: State,
+    cur_dy: f64,
+    events: Vec<Event>,
+    mode1: Option<Mode1>,
+    straight0: bool,
+}
+
+impl Stable<'_> {
+    fn is_straight(&self, s: &State) -> bool {
+        self.straight0 && s.q.iter().all(|v| v.abs() <= 1e-12)
+    }
+
+    fn jump(&self, prev: &State, d: f64, ddy: f64) -> Option<State> {
+        let c = self.chain;
+        let tgt = target(c, d, ddy);
+        let (_, _, v) = reduced::classify(c, &prev.q, prev.f);
+        let mut starts = Vec::new();
+        if v.iter().any(|&x| x != 0.0) {
+            for sg in [1.0, -1.0] {
+                starts.push(
+                    prev.q
+                        .iter()
+                        .zip(&v)
+                        .map(|(q, w)| q + sg * 0.02 * w)
+                        .collect::<Vec<f64>>(),
+                );
+            }
+        }
+        starts.push(prev.q.clone());
+        let mut results: Vec<(Vec<f64>, Vector2<f64>)> = starts
+            .iter()
+            .filter_map(|q| constrained_min(c, tgt, q, 400))
+            .collect();
+        if results.is_empty() && c.n() <= 6 {
+            if let Ok(grid) = resolve_grid(c, &GridOptions::default()) {
+                results = solve_equilibria(c, tgt, grid.as_ref())
+                    .into_iter()
+                    .filter(|(q, f)| reduced::classify(c, q, *f).0 == Kind::Min)
+                    .collect();
+            }
+        }
+        if results.is_empty() {
+            return None;
+        }
+        let (q, f) = pick_lowest(c, results);
+        Some(State { q, f, d })
+    }
+
+    fn no_conv(what: String) -> Error {
+        Error::NoConvergence {
+            method: "stable continuation",
+            iterations: 0,
+            residual: f64::NAN,
+            hint: what,
+        }
+    }
+
+    fn step_to(&mut self, d: f64, ddy: f64, index: usize, dx_at: f64) -> Result<()> {
+        let c = self.chain;
+        let n = c.n();
+        let sum_l = c.total_length();
+        let hmax = self.opts.hmax * sum_l;
+        let hmin = self.opts.hmin * sum_l;
+        loop {
+            if (d - self.st.d).abs() <= 1e-15 && (ddy - self.cur_dy).abs() <= 1e-15 {
+                return Ok(());
+            }
+            let h_full = d - self.st.d;
+            let hy = ddy - self.cur_dy;
+            let mut frac = 1.0;
+            if h_full.abs() > hmax || hy.abs() > hmax {
+                frac = hmax / h_full.abs().max(hy.abs());
+            }
+            loop {
+                let dn = self.st.d + frac * h_full;
+                let dyn_ = self.cur_dy + frac * hy;
+                let tgt = target(c, dn, dyn_);
+                if self.is_straight(&self.st) {
+                    if self.mode1.is_none() {
+                        self.mode1 = lowest_mode(c);
+                    }
+                    let m1 = self.mode1.clone().ok_or_else(|| {
+                        Self::no_conv("no buckling mode of the straight chain".into())
+                    })?;
+                    let l = c.lengths();
+                    let mut th = 0.0;
+                    let mut lth2 = 0.0;
+                    for j in 0..n {
+                        th += m1.q[j];
+                        lth2 += l[j] * th * th;
+                    }
+                    let mu = if dn > 0.0 {
+                        (2.0 * dn.max(1e-300) / lth2).sqrt()
+                    } else {
+                        0.0
+                    };
+                    let qg: Vec<f64> = m1.q.iter().map(|v| mu * v).collect();
+                    let fg = Vector2::new(-m1.load, mu * m1.fy);
+                    let mut new =
+                        kkt::newton(c, tgt, &qg, fg, 60).map(|(q, f)| State { q, f, d: dn });
+                    let bad = match &new {
+                        None => true,
+                        Some(s) => reduced::classify(c, &s.q, s.f).0 != Kind::Min,
+                    };
+                    if bad {
+                        let start: Vec<f64> = if dn > 0.0 {
+                            qg.clone()
+                        } else {
+                            m1.q.iter().map(|v| v * 1e-3).collect()
+                        };
+                        if let Some((q, f)) = constrained_min(c, tgt, &start, 400) {
+                            new = Some(State { q, f, d: dn });
+                        }
+                    }
+                    let new = new.ok_or_else(|| {
+                        Self::no_conv(format!("could not leave the straight shape at dx={dn}"))
+                    })?;
+                    if !self.is_straight(&new) {
+                        let la = equilibrium_label(c.lengths(), &new.q);
+                        self.events.push(Event {
+                            kind: EventKind::Bifurcation,
+                            index,
+                            dx: dx_at,
+                            axial_load: m1.load,
+                            stiffness_before: f64::INFINITY,
+                            stiffness_after: curve_stiffness(c, &new.q, new.f, &la),
+                            q_before: self.st.q.clone(),
+                            q_after: new.q.clone(),
+                            label_before: "straight".into(),
+                            label_after: la,
+                        });
+                    }
+                    self.st = new;
+                    self.cur_dy = dyn_;
+                    break;
+                }
+                // predictor from the KKT tangent
+                let t0 = target(c, self.st.d, self.cur_dy);
+                let dt = tgt - t0;
+                let (qp, fp, tmax) = match kkt::sensitivities(c, &self.st.q, self.st.f) {
+                    Some((dq, df)) => {
+                        let tq = &dq * dt;
+                        let qp: Vec<f64> = (0..n).map(|i| self.st.q[i] + tq[i]).collect();
+                        let tmax = tq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                        (qp, self.st.f + df * dt, tmax)
+                    }
+                    None => (self.st.q.clone(), self.st.f, 0.0),
+                };
+                let mut good = None;
+                if let Some((qn, fnew)) = kkt::newton(c, tgt, &qp, fp, 30) {
+                    if max_abs_diff(&qn, &qp) <= 0.1 + 2.0 * tmax && reduced::is_min(c, &qn, fnew) {
+                        good = Some((qn, fnew));
+                    }
+                }
+                if let Some((q, f)) = good {
+                    self.st = State { q, f, d: dn };
+                    self.cur_dy = dyn_;
+                    break;
+                }
+                if (frac * h_full).abs() > hmin || (frac * hy).abs() > hmin {
+                    frac *= 0.5;
+                    continue;
+                }
+                // stability lost (fold or bifurcation) within hmin: jump
+                let lb = equilibrium_label(c.lengths(), &self.st.q);
+                let sb = curve_stiffness(c, &self.st.q, self.st.f, &lb);
+                let prev = self.st.clone();
+                let new = self.jump(&prev, dn, dyn_).ok_or_else(|| {
+                    Self::no_conv(format!("no stable equilibrium found near dx={dn}"))
+                })?;
+                let la = equilibrium_label(c.lengths(), &new.q);
+                self.events.push(Event {
+                    kind: jump_kind(&lb, &la),
+                    index,
+                    dx: dn,
+                    axial_load: -prev.f.x,
+                    stiffness_before: sb,
+                    stiffness_after: curve_stiffness(c, &new.q, new.f, &la),
+                    q_before: prev.q.clone(),
+                    q_after: new.q.clone(),
+                    label_before: lb,
+                    label_after: la,
+                });
+                self.st = new;
+                self.cur_dy = dyn_;
+                break;
+            }
+        }
+    }
+}
+
+fn follow_stable(
+    chain: &Chain,
+    dxs: &[f64],
+    dy: f64,
+    opts: &CurveOptions,
+) -> Result<(Vec<Row>, Vec<Event>)> {
+    let mut s = Stable {
+        chain,
+        opts: *opts,
+        st: State {
+            q: chain.initial_angles().to_vec(),
+            f: Vector2::zeros(),
+            d: 0.0,
+        },
+        cur_dy: 0.0,
+        events: Vec::new(),
+        mode1: None,
+        straight0: chain.is_straight(),
+    };
+    let mut rows = Vec::with_capacity(dxs.len());
+    for (i, &d) in dxs.iter().enumerate() {
+        s.step_to(d, dy, i, d)?;
+        let label = equilibrium_label(chain.lengths(), &s.st.q);
+        let stiffness = curve_stiffness(chain, &s.st.q, s.st.f, &label);
+        rows.push(Row {
+            q: s.st.q.clone(),
+            f: s.st.f,
+            label,
+            stiffness,
+            stable: true,
+        });
+    }
+    Ok((rows, s.events))
+}
+
+/// True if continuation from `(q, F)` at `d0` reaches the state `q1` at `d1`.
+fn continues(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+    d0: f64,
+    d1: f64,
+    dy: f64,
+    q1: &[f64],
+) -> bool {
+    let n = chain.n();
+    let sum_l = chain.total_length();
+    let steps = (((d1 - d0).abs() / (0.01 * sum_l)).ceil() as usize).max(1);
+    let mut q = q.to_vec();
+    let mut f = f;
+    for s in 1..=steps {
+        let d = d0 + (d1 - d0) * (s as f64) / (steps as f64);
+        let tgt = target(chain, d, dy);
+        let dt = tgt - tip(chain, &q);
+        let (qp, fp) = match kkt::sensitivities(chain, &q, f) {
+            Some((dq, df)) => {
+                let tq = &dq * dt;
+                (
+                    (0..n).map(|i| q[i] + tq[i]).collect::<Vec<f64>>(),
+                    f + df * dt,
+                )
+            }
+            None => (q.clone(), f),
+        };
+        match kkt::newton(chain, tgt, &qp, fp, 30) {
+            Some((qn, fnew)) => {
+                q = qn;
+                f = fnew;
+            }
+            None => return false,
+        }
+    }
+    max_abs_diff(&q, q1) < 1e-6
+}
+
+fn follow_global(
+    chain: &Chain,
+    dxs: &[f64],
+    dy: f64,
+    opts: &CurveOptions,
+) -> Result<(Vec<Row>, Vec<Event>)> {
+    let grid = resolve_grid(chain, &opts.grid)?;
+    let found: Vec<Result<super::Equilibrium>> = dxs
+        .par_iter()
+        .map(|&d| {
+            let t = target(chain, d, dy);
+            let eqs = super::grid::finish(chain, solve_equilibria(chain, t, grid.as_ref()));
+            eqs.into_iter().next().ok_or_else(|| Error::NoConvergence {
+                method: "grid search",
+                iterations: 0,
+                residual: f64::NAN,
+                hint: format!("no equilibrium found at dx={d}"),
+            })
+        })
+        .collect();
+    let mut rows = Vec::with_capacity(dxs.len());
+    for e in found {
+        let e = e?;
+        let stiffness = if e.label == "straight" {
+            f64::INFINITY
+        } else {
+            e.tip_stiffness[(0, 0)]
+        };
+        let stable = e.stable();
+        rows.push(Row {
+            q: e.q,
+            f: e.f,
+            label: e.label,
+            stiffness,
+            stable,
+        });
+    }
+    let jumps: Vec<Option<EventKind>> = (0..rows.len())
+        .into_par_iter()
+        .map(|i| {
+            if i == 0 {
+                return None;
+            }
+            let (p, r) = (&rows[i - 1], &rows[i]);
+            if p.label == "straight" && r.label != "straight" {
+                Some(EventKind::Bifurcation)
+            } else if p.label != "straight"
+                && !continues(chain, &p.q, p.f, dxs[i - 1], dxs[i], dy, &r.q)
+            {
+                Some(jump_kind(&p.label, &r.label))
+            } else {
+                None
+            }
+        })
+        .collect();
+    let mut events = Vec::new();
+    let mut pcr = None;
+    for (i, kind) in jumps.into_iter().enumerate() {
+        let Some(kind) = kind else { continue };
+        let (p, r) = (&rows[i - 1], &rows[i]);
+        let load = if kind == EventKind::Bifurcation {
+            if pcr.is_none() {
+                pcr = Some(lowest_mode(chain).map(|m| m.load).unwrap_or(f64::NAN));
+            }
+            pcr.unwrap_or(f64::NAN)
+        } else {
+            -p.f.x
+        };
+        events.push(Event {
+            kind,
+            index: i,
+            dx: dxs[i],
+            axial_load: load,
+            stiffness_before: p.stiffness,
+            stiffness_after: r.stiffness,
+            q_before: p.q.clone(),
+            q_after: r.q.clone(),
+            label_before: p.label.clone(),
+            label_after: r.label.clone(),
+        });
+    }
+    Ok((rows, events))
+}
+
+/// Validates a sweep: non-empty, finite, strictly increasing (errors name `dx_values` and the
+/// index), every target within reach.
+pub(crate) fn check_sweep(chain: &Chain, dxs: &[f64], dy: f64) -> Result<()> {
+    check_dx_values(dxs)?;
+    check_finite("dy", dy)?;
+    for &d in dxs {
+        check_reach(chain, target(chain, d, dy))?;
+    }
+    Ok(())
+}
+
+/// `dx_values`: non-empty, finite, strictly increasing.
+pub(crate) fn check_dx_values(dxs: &[f64]) -> Result<()> {
+    if dxs.is_empty() {
+        return Err(Error::invalid("dx_values", None, "must not be empty"));
+    }
+    for (i, &d) in dxs.iter().enumerate() {
+        if !d.is_finite() {
+            return Err(Error::invalid(
+                "dx_values",
+                Some(i),
+                format!("must be finite, got {d}"),
+            ));
+        }
+        if i > 0 && d <= dxs[i - 1] {
+            return Err(Error::invalid(
+                "dx_values",
+                Some(i),
+                format!("must be strictly increasing, got {d} after {}", dxs[i - 1]),
+            ));
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn check_opts(opts: &CurveOptions) -> Result<()> {
+    let pos = |name: &'static str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                name,
+                None,
+                format!("must be finite and > 0, got {v}"),
+            ))
+        }
+    };
+    pos("quasi_ratio", opts.quasi_ratio)?;
+    if opts.quasi_ratio <= 1.0 {
+        return Err(Error::invalid(
+            "quasi_ratio",
+            None,
+            format!("must be > 1, got {}", opts.quasi_ratio),
+        ));
+    }
+    pos("quasi_window", opts.quasi_window)?;
+    pos("hmax", opts.hmax)?;
+    pos("hmin", opts.hmin)?;
+    if opts.hmin > opts.hmax {
+        return Err(Error::invalid(
+            "hmin",
+            None,
+            format!("must be <= hmax ({}), got {}", opts.hmax, opts.hmin),
+        ));
+    }
+    Ok(())
+}
+
+/// Force-deflection curve of the sweep `dx_values` at fixed `dy` (DESIGN §4).
+pub fn force_deflection(
+    chain: &Chain,
+    dx_values: &[f64],
+    follow: Follow,
+    dy: f64,
+    opts: &CurveOptions,
+) -> Result<Curve> {
+    check_opts(opts)?;
+    check_sweep(chain, dx_values, dy)?;
+    let (rows, mut events) = match follow {
+        Follow::Stable => follow_stable(chain, dx_values, dy, opts)?,
+        Follow::Global => follow_global(chain, dx_values, dy, opts)?,
+    };
+    let p0 = tip(chain, chain.initial_angles());
+    let points: Vec<CurvePoint> = rows
+        .into_iter()
+        .map(|r| {
+            let p = tip(chain, &r.q);
+            CurvePoint {
+                dx: p0.x - p.x,
+                dy: p.y - p0.y,
+                f: r.f,
+                energy: energy(chain, &r.q),
+                q: r.q,
+                stable: r.stable,
+                label: r.label,
+                stiffness: r.stiffness,
+            }
+        })
+        .collect();
+    let breaks: Vec<usize> = events.iter().map(|e| e.index).collect();
+    let dx: Vec<f64> = dx_values.to_vec();
+    let stiff: Vec<f64> = points.iter().map(|p| p.stiffness).collect();
+    let stable: Vec<bool> = points.iter().map(|p| p.stable).collect();
+    let angles: Vec<Vec<f64>> = points.iter().map(|p| p.q.clone()).collect();
+    let labels: Vec<String> = points.iter().map(|p| p.label.clone()).collect();
+    let axial: Vec<f64> = points.iter().map(|p| -p.f.x).collect();
+    events.extend(quasi_buckling(
+        &dx,
+        &stiff,
+        &stable,
+        &angles,
+        &labels,
+        &axial,
+        opts.quasi_window * chain.total_length(),
+        opts.quasi_ratio,
+        &breaks,
+    ));
+    events.sort_by(|a, b| a.index.cmp(&b.index).then(a.dx.total_cmp(&b.dx)));
+    Ok(Curve {
+        points,
+        events,
+        follow,
+    })
+}

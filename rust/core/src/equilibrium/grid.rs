@@ -1,0 +1,457 @@
+//! The paper's energy method (sections 2-3): scan the first `n - 2` angles on a grid, complete
+//! each point by two-link inverse kinematics (eq. 9) on both elbow branches, keep grid points
+//! near stationary points of the reduced energy (minima, maxima, saddle cells), polish each by
+//! Newton on the KKT system, merge duplicates, sort by energy and classify.
+
+use std::f64::consts::PI;
+
+use nalgebra::Vector2;
+
+use super::{check_finite, check_reach, kkt, reduced, target, Equilibrium};
+use crate::chain::Chain;
+use crate::error::{Error, Result};
+use crate::kinematics::tip;
+
+/// Options of the grid search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridOptions {
+    /// Points per scanned angle; `None` is [`default_grid`].
+    pub grid: Option<usize>,
+    /// Half-width of the scanned range `q0_i + linspace(-span, span, grid)` (radians).
+    pub span: f64,
+}
+
+impl Default for GridOptions {
+    fn default() -> Self {
+        GridOptions {
+            grid: None,
+            span: PI,
+        }
+    }
+}
+
+/// Default grid: 361 (n = 3), 121 (n = 4), 41 (n = 5), 21 (n = 6); `None` otherwise.
+pub fn default_grid(n: usize) -> Option<usize> {
+    match n {
+        2 => Some(1),
+        3 => Some(361),
+        4 => Some(121),
+        5 => Some(41),
+        6 => Some(21),
+        _ => None,
+    }
+}
+
+/// Duplicates: `max |q - q'| < MERGE_TOL`.
+pub const MERGE_TOL: f64 = 1e-7;
+
+/// `ref + ((q - ref + pi) mod 2 pi) - pi`: the representative of `q` nearest to `ref`.
+fn wrap_near(q: f64, r: f64) -> f64 {
+    r + (q - r + PI).rem_euclid(2.0 * PI) - PI
+}
+
+/// The precomputed grid of one chain: the position and absolute angle of node `n - 2` at each
+/// grid point (independent of the target, so curves reuse it).
+pub(crate) struct Grid {
+    m: usize,
+    g: usize,
+    axes: Vec<Vec<f64>>,
+    px: Vec<f64>,
+    py: Vec<f64>,
+    thm: Vec<f64>,
+}
+
+impl Grid {
+    pub(crate) fn new(chain: &Chain, g: usize, span: f64) -> Self {
+        let n = chain.n();
+        let m = n - 2;
+        let q0 = chain.initial_angles();
+        let l = chain.lengths();
+        let axes: Vec<Vec<f64>> = (0..m)
+            .map(|i| {
+                (0..g)
+                    .map(|j| {
+                        let t = if g > 1 {
+                            -span + 2.0 * span * (j as f64) / ((g - 1) as f64)
+                        } else {
+                            0.0
+                        };
+                        q0[i] + t
+                    })
+                    .collect()
+            })
+            .collect();
+        let total = g.pow(m as u32);
+        let mut px = vec![0.0; total];
+        let mut py = vec![0.0; total];
+        let mut thm = vec![0.0; total];
+        let mut idx = vec![0usize; m];
+        for p in 0..total {
+            let (mut th, mut x, mut y) = (0.0, 0.0, 0.0);
+            for a in 0..m {
+                th += axes[a][idx[a]];
+                x += l[a] * th.cos();
+                y += l[a] * th.sin();
+            }
+            px[p] = x;
+            py[p] = y;
+            thm[p] = th;
+            // next multi-index, C order (last axis fastest)
+            for a in (0..m).rev() {
+                idx[a] += 1;
+                if idx[a] < g {
+                    break;
+                }
+                idx[a] = 0;
+            }
+        }
+        Grid {
+            m,
+            g,
+            axes,
+            px,
+            py,
+            thm,
+        }
+    }
+
+    /// The full angles of grid point `p` on elbow branch `sgn`, or `None` if unreachable.
+    fn full(&self, chain: &Chain, p: usize, sgn: f64, t: Vector2<f64>) -> Option<Vec<f64>> {
+        let n = chain.n();
+        let (m, g) = (self.m, self.g);
+        let mut q = vec![0.0; n];
+        let mut rest = p;
+        for a in (0..m).rev() {
+            q[a] = self.axes[a][rest % g];
+            rest /= g;
+        }
+        let (qn1, qn) = self.last_two(chain, p, sgn, t)?;
+        q[n - 2] = qn1;
+        q[n - 1] = qn;
+        Some(q)
+    }
+
+    #[inline]
+    fn last_two(&self, chain: &Chain, p: usize, sgn: f64, t: Vector2<f64>) -> Option<(f64, f64)> {
+        let n = chain.n();
+        let l = chain.lengths();
+        let q0 = chain.initial_angles();
+        let (a, b) = (l[n - 2], l[n - 1]);
+        let ddx = t.x - self.px[p];
+        let ddy = t.y - self.py[p];
+        let c2 = (ddx * ddx + ddy * ddy - a * a - b * b) / (2.0 * a * b);
+        if !(c2.abs() <= 1.0) {
+            return None;
+        }
+        let s2 = sgn * (1.0 - c2 * c2).sqrt();
+        let qn = s2.atan2(c2);
+        let th1 = ddy.atan2(ddx) - (b * s2).atan2(a + b * c2);
+        let qn1 = th1 - self.thm[p];
+        Some((wrap_near(qn1, q0[n - 2]), wrap_near(qn, q0[n - 1])))
+    }
+
+    /// Candidate starting points (full angles) for Newton, both elbow branches.
+    pub(crate) fn candidates(&self, chain: &Chain, t: Vector2<f64>) -> Vec<Vec<f64>> {
+        let (m, g) = (self.m, self.g);
+        let total = self.px.len();
+        let k = chain.stiffness();
+        let q0 = chain.initial_angles();
+        let n = chain.n();
+        let mut stride = vec![1usize; m];
+        for a in (0..m.saturating_sub(1)).rev() {
+            stride[a] = stride[a + 1] * g;
+        }
+        // partial energy of the scanned angles
+        let mut epart = vec![0.0; total];
+        {
+            let mut idx = vec![0usize; m];
+            for e in epart.iter_mut() {
+                let mut s = 0.0;
+                for a in 0..m {
+                    let d = self.axes[a][idx[a]] - q0[a];
+                    s += 0.5 * k[a] * d * d;
+                }
+                *e = s;
+                for a in (0..m).rev() {
+                    idx[a] += 1;
+                    if idx[a] < g {
+                        break;
+                    }
+                    idx[a] = 0;
+                }
+            }
+        }
+        let coord = |p: usize, a: usize| (p / stride[a]) % g;
+        let mut out = Vec::new();
+        let mut e = vec![f64::NAN; total];
+        let mut grads = vec![vec![f64::NAN; total]; m];
+        let mut gn = vec![f64::NAN; total];
+        for sgn in [1.0, -1.0] {
+            for p in 0..total {
+                e[p] = match self.last_two(chain, p, sgn, t) {
+                    Some((qn1, qn)) => {
+                        let d1 = qn1 - q0[n - 2];
+                        let d2 = qn - q0[n - 1];
+                        epart[p] + 0.5 * k[n - 2] * d1 * d1 + 0.5 * k[n - 1] * d2 * d2
+                    }
+                    None => f64::NAN,
+                };
+            }
+            for a in 0..m {
+                let h = self.axes[a][1] - self.axes[a][0];
+                let s = stride[a];
+                for p in 0..total {
+                    let i = coord(p, a);
+                    let fwd = if i + 1 < g {
+                        (e[p + s] - e[p]) / h
+                    } else {
+                        f64::NAN
+                    };
+                    let bwd = if i > 0 {
+                        (e[p] - e[p - s]) / h
+                    } else {
+                        f64::NAN
+                    };
+                    let cen = 0.5 * (fwd + bwd);
+                    grads[a][p] = if cen.is_finite() {
+                        cen
+                    } else if fwd.is_finite() {
+                        fwd
+                    } else {
+                        bwd
+                    };
+                }
+            }
+            for p in 0..total {
+                gn[p] = (0..m).map(|a| grads[a][p] * grads[a][p]).sum();
+            }
+            // cells: every gradient component takes both signs over the 2^m corners
+            let ncorner = 1usize << m;
+            let corner_off: Vec<usize> = (0..ncorner)
+                .map(|bits| {
+                    (0..m)
+                        .map(|a| ((bits >> (m - 1 - a)) & 1) * stride[a])
+                        .sum()
+                })
+                .collect();
+            let ncell = (g - 1).pow(m as u32);
+            for c in 0..ncell {
+                // lower corner of cell c (C order over (g-1)^m)
+                let mut rest = c;
+                let mut base = 0;
+                for a in (0..m).rev() {
+                    base += (rest % (g - 1)) * stride[a];
+                    rest /= g - 1;
+                }
+                let mut ok = true;
+                for grad in grads.iter() {
+                    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                    for &off in &corner_off {
+                        let v = grad[base + off];
+                        if !v.is_finite() {
+                            ok = false;
+                            break;
+                        }
+                        lo = lo.min(v);
+                        hi = hi.max(v);
+                    }
+                    if !ok || !(lo <= 0.0 && hi >= 0.0) {
+                        ok = false;
+                        break;
+                    }
+                }
+                if !ok {
+                    continue;
+                }
+                let mut best = f64::INFINITY;
+                let mut bp = None;
+                for &off in &corner_off {
+                    let v = gn[base + off];
+                    if !v.is_finite() {
+                        bp = None;
+                        break;
+                    }
+                    if v < best {
+                        best = v;
+                        bp = Some(base + off);
+                    }
+                }
+                if let Some(p) = bp {
+                    if let Some(q) = self.full(chain, p, sgn, t) {
+                        out.push(q);
+                    }
+                }
+            }
+            // strict local extrema against the axis neighbours (unreachable ones ignored)
+            for p in 0..total {
+                let ep = e[p];
+                if !ep.is_finite() {
+                    continue;
+                }
+                let (mut is_min, mut is_max, mut any) = (true, true, false);
+                for a in 0..m {
+                    let i = coord(p, a);
+                    let s = stride[a];
+                    for nb in [i.checked_sub(1).map(|_| p - s), (i + 1 < g).then(|| p + s)]
+                        .into_iter()
+                        .flatten()
+                    {
+                        let en = e[nb];
+                        if en.is_finite() {
+                            any = true;
+                            is_min &= ep < en;
+                            is_max &= ep > en;
+                        }
+                    }
+                }
+                if any && (is_min || is_max) {
+                    if let Some(q) = self.full(chain, p, sgn, t) {
+                        out.push(q);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Polished, merged equilibria `(q, F)` at `target`, in discovery order. `grid` is `None` only
+/// for `n == 2`.
+pub(crate) fn solve_equilibria(
+    chain: &Chain,
+    t: Vector2<f64>,
+    grid: Option<&Grid>,
+) -> Vec<(Vec<f64>, Vector2<f64>)> {
+    let n = chain.n();
+    let mut starts: Vec<Vec<f64>> = match grid {
+        Some(gr) => gr.candidates(chain, t),
+        None => {
+            let gr = Grid {
+                m: 0,
+                g: 1,
+                axes: vec![],
+                px: vec![0.0],
+                py: vec![0.0],
+                thm: vec![0.0],
+            };
+            [1.0, -1.0]
+                .iter()
+                .filter_map(|&s| gr.full(chain, 0, s, t))
+                .collect()
+        }
+    };
+    if n > 2 && (tip(chain, chain.initial_angles()) - t).norm() <= 1e-14 * chain.total_length() {
+        starts.push(chain.initial_angles().to_vec());
+    }
+    let mut found: Vec<(Vec<f64>, Vector2<f64>)> = Vec::new();
+    for q in starts {
+        if !q.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        let sums = crate::kinematics::LinkSums::new(chain.lengths(), &q);
+        let f = kkt::lsq_force(chain, &sums, &q);
+        if let Some((qs, fs)) = kkt::newton(chain, t, &q, f, 60) {
+            let dup = found.iter().any(|(q2, _)| {
+                qs.iter()
+                    .zip(q2)
+                    .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))
+                    < MERGE_TOL
+            });
+            if !dup {
+                found.push((qs, fs));
+            }
+        }
+    }
+    found
+}
+
+/// Builds, classifies and sorts: energy ascending; symmetric twins (equal energy within
+/// `1e-9 max k`) ordered `+` before `-`, then by larger first angle.
+pub(crate) fn finish(chain: &Chain, found: Vec<(Vec<f64>, Vector2<f64>)>) -> Vec<Equilibrium> {
+    let mut eqs: Vec<Equilibrium> = found
+        .into_iter()
+        .map(|(q, f)| {
+            let kind = reduced::classify(chain, &q, f).0;
+            Equilibrium::build(chain, q, f, kind)
+        })
+        .collect();
+    eqs.sort_by(|a, b| a.energy.total_cmp(&b.energy));
+    let kmax = chain.stiffness().iter().fold(0.0f64, |a, &b| a.max(b));
+    let escale = (kmax * 1e-9).max(1e-300);
+    let mut out: Vec<Equilibrium> = Vec::with_capacity(eqs.len());
+    let mut group: Vec<Equilibrium> = Vec::new();
+    let flush = |group: &mut Vec<Equilibrium>, out: &mut Vec<Equilibrium>| {
+        group.sort_by(|a, b| {
+            let ka = a.label.ends_with('-');
+            let kb = b.label.ends_with('-');
+            ka.cmp(&kb).then(b.q[0].total_cmp(&a.q[0]))
+        });
+        out.append(group);
+    };
+    for e in eqs {
+        if let Some(first) = group.first() {
+            if e.energy - first.energy > escale {
+                flush(&mut group, &mut out);
+            }
+        }
+        group.push(e);
+    }
+    flush(&mut group, &mut out);
+    out
+}
+
+/// Resolves the grid size for `n`, with the errors of the public API.
+pub(crate) fn resolve_grid(chain: &Chain, opts: &GridOptions) -> Result<Option<Grid>> {
+    let n = chain.n();
+    if n > 6 {
+        return Err(Error::invalid(
+            "chain",
+            None,
+            format!(
+                "has n={n} links: the grid search of equilibria serves n <= 6; \
+                 use force_deflection(follow=\"stable\") instead"
+            ),
+        ));
+    }
+    if !(opts.span.is_finite() && opts.span > 0.0) {
+        return Err(Error::invalid(
+            "span",
+            None,
+            format!("must be finite and > 0, got {}", opts.span),
+        ));
+    }
+    if n == 2 {
+        return Ok(None);
+    }
+    let g = match opts.grid {
+        Some(g) => g,
+        None => default_grid(n).unwrap_or(3),
+    };
+    if g < 3 {
+        return Err(Error::invalid(
+            "grid",
+            None,
+            format!("must be >= 3, got {g}"),
+        ));
+    }
+    let total = (g as f64).powi((n - 2) as i32);
+    if total > 5e7 {
+        return Err(Error::invalid(
+            "grid",
+            None,
+            format!("gives {total:.3e} grid points for n={n}: at most 5e7 are allowed"),
+        ));
+    }
+    Ok(Some(Grid::new(chain, g, opts.span)))
+}
+
+/// All equilibria found at the tip displacement `(dx, dy)` (target `tip(q0) + (-dx, dy)`),
+/// lowest energy first, classified by the inertia of `Z^T H Z`. `n <= 6`.
+pub fn equilibria(chain: &Chain, dx: f64, dy: f64, opts: &GridOptions) -> Result<Vec<Equilibrium>> {
+    check_finite("dx", dx)?;
+    check_finite("dy", dy)?;
+    let grid = resolve_grid(chain, opts)?;
+    let t = target(chain, dx, dy);
+    check_reach(chain, t)?;
+    Ok(finish(chain, solve_equilibria(chain, t, grid.as_ref())))
+}

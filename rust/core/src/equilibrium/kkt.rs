@@ -1,0 +1,199 @@
+//! Newton on the KKT system of the displacement-controlled problem and its sensitivities.
+//!
+//! Unknowns `(q, F)`; residual `r = [k (q - q0) - J^T F ; tip(q) - target]`; Jacobian
+//! `M = [[H, -J^T], [J, 0]]` with `H = K - fx d2x/dq2 - fy d2y/dq2` (DESIGN §3). Differentiating
+//! the system with respect to the target gives `M [dq; dF] = [0; I]`: the tangent of a branch
+//! and the tip stiffness `dF / d tip`.
+
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+
+use super::tscale;
+use crate::chain::Chain;
+use crate::error::Result;
+use crate::kinematics::LinkSums;
+
+/// Relative tolerance of converged KKT residuals (torques vs `tscale`, tip vs `sum L`).
+pub const KKT_TOL: f64 = 1e-12;
+
+/// The KKT matrix `[[H, -J^T], [J, 0]]` at `(q, F)`.
+pub fn kkt_matrix(chain: &Chain, q: &[f64], f: Vector2<f64>) -> DMatrix<f64> {
+    let sums = LinkSums::new(chain.lengths(), q);
+    kkt_matrix_from(chain, &sums, f)
+}
+
+pub(crate) fn kkt_matrix_from(chain: &Chain, sums: &LinkSums, f: Vector2<f64>) -> DMatrix<f64> {
+    let n = chain.n();
+    let k = chain.stiffness();
+    let mut m = DMatrix::zeros(n + 2, n + 2);
+    for j in 0..n {
+        for i in 0..n {
+            let mx = i.max(j);
+            m[(i, j)] = f.x * sums.sx[mx] + f.y * sums.sy[mx];
+        }
+        m[(j, j)] += k[j];
+        // -J^T: J[0,i] = -Sy_i, J[1,i] = Sx_i
+        m[(j, n)] = sums.sy[j];
+        m[(j, n + 1)] = -sums.sx[j];
+        m[(n, j)] = -sums.sy[j];
+        m[(n + 1, j)] = sums.sx[j];
+    }
+    m
+}
+
+/// Residual `[k (q - q0) - J^T F ; tip(q) - target]` and its two norms (torque, tip).
+fn residual(
+    chain: &Chain,
+    sums: &LinkSums,
+    q: &[f64],
+    f: Vector2<f64>,
+    target: Vector2<f64>,
+) -> (DVector<f64>, f64, f64) {
+    let n = chain.n();
+    let k = chain.stiffness();
+    let q0 = chain.initial_angles();
+    let mut r = DVector::zeros(n + 2);
+    let mut n1 = 0.0;
+    for i in 0..n {
+        let v = k[i] * (q[i] - q0[i]) - (-sums.sy[i] * f.x + sums.sx[i] * f.y);
+        r[i] = v;
+        n1 += v * v;
+    }
+    r[n] = sums.sx[0] - target.x;
+    r[n + 1] = sums.sy[0] - target.y;
+    let n2 = r[n].hypot(r[n + 1]);
+    (r, n1.sqrt(), n2)
+}
+
+/// Solves `m x = b` by LU, falling back to least squares (SVD) when singular.
+pub(crate) fn solve(m: &DMatrix<f64>, b: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    if let Some(x) = m.clone().lu().solve(b) {
+        if x.iter().all(|v| v.is_finite()) {
+            return Some(x);
+        }
+    }
+    let svd = m.clone().try_svd(true, true, 1e-15, 200)?;
+    let smax = svd.singular_values.max();
+    let x = svd.solve(b, 1e-15 * smax.max(1e-300)).ok()?;
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Newton on the KKT system from `(q, F)` towards `target`: at most `maxit` iterations, the
+/// angle part of a step capped at 0.5 rad. `None` unless both residual norms fall below
+/// [`KKT_TOL`] (relative): an unconverged state is never returned.
+pub fn newton(
+    chain: &Chain,
+    target: Vector2<f64>,
+    q: &[f64],
+    f: Vector2<f64>,
+    maxit: usize,
+) -> Option<(Vec<f64>, Vector2<f64>)> {
+    let n = chain.n();
+    let sum_l = chain.total_length();
+    let mut q = q.to_vec();
+    let mut f = f;
+    for _ in 0..maxit {
+        let sums = LinkSums::new(chain.lengths(), &q);
+        let (r, n1, n2) = residual(chain, &sums, &q, f, target);
+        let ts = tscale(chain, f) + 1e-300;
+        if n1 <= KKT_TOL * ts && n2 <= KKT_TOL * sum_l {
+            return Some((q, f));
+        }
+        if !(q.iter().all(|v| v.is_finite()) && f.x.is_finite() && f.y.is_finite()) {
+            return None;
+        }
+        let m = kkt_matrix_from(chain, &sums, f);
+        let rhs = DMatrix::from_column_slice(n + 2, 1, (-r).as_slice());
+        let mut step = solve(&m, &rhs)?;
+        let big = (0..n).fold(0.0f64, |a, i| a.max(step[i].abs()));
+        if big > 0.5 {
+            step *= 0.5 / big;
+        }
+        for i in 0..n {
+            q[i] += step[i];
+        }
+        f += Vector2::new(step[n], step[n + 1]);
+    }
+    let sums = LinkSums::new(chain.lengths(), &q);
+    let (_, n1, n2) = residual(chain, &sums, &q, f, target);
+    let ts = tscale(chain, f) + 1e-300;
+    (n1 <= KKT_TOL * ts && n2 <= KKT_TOL * sum_l).then_some((q, f))
+}
+
+/// Least-squares tip force of a configuration, `argmin |k (q - q0) - J^T F|`.
+pub(crate) fn lsq_force(chain: &Chain, sums: &LinkSums, q: &[f64]) -> Vector2<f64> {
+    let n = chain.n();
+    let k = chain.stiffness();
+    let q0 = chain.initial_angles();
+    // normal equations J J^T F = J tau, solved by a guarded 2x2 pseudo-inverse
+    let (mut a, mut b, mut c, mut g0, mut g1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..n {
+        let j0 = -sums.sy[i];
+        let j1 = sums.sx[i];
+        let t = k[i] * (q[i] - q0[i]);
+        a += j0 * j0;
+        b += j0 * j1;
+        c += j1 * j1;
+        g0 += j0 * t;
+        g1 += j1 * t;
+    }
+    let m = Matrix2::new(a, b, b, c);
+    let g = Vector2::new(g0, g1);
+    match m.try_svd(true, true, 1e-15, 100) {
+        Some(svd) => {
+            let smax = svd.singular_values.max();
+            svd.solve(&g, 1e-20 * smax.max(1e-300))
+                .unwrap_or_else(|_| Vector2::zeros())
+        }
+        None => Vector2::zeros(),
+    }
+}
+
+/// Sensitivities of an equilibrium: `dq / d target` (n x 2) and `dF / d target` (2 x 2).
+/// `None` when the KKT matrix is singular (or numerically so).
+pub(crate) fn sensitivities(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+) -> Option<(DMatrix<f64>, Matrix2<f64>)> {
+    let n = chain.n();
+    let m = kkt_matrix(chain, q, f);
+    let lu = m.clone().lu();
+    let u = lu.u();
+    let (mut umin, mut umax) = (f64::INFINITY, 0.0f64);
+    for i in 0..n + 2 {
+        let v = u[(i, i)].abs();
+        umin = umin.min(v);
+        umax = umax.max(v);
+    }
+    if !(umin.is_finite() && umax > 0.0) || umin <= 1e-13 * umax {
+        return None;
+    }
+    let mut rhs = DMatrix::zeros(n + 2, 2);
+    rhs[(n, 0)] = 1.0;
+    rhs[(n + 1, 1)] = 1.0;
+    let x = lu.solve(&rhs)?;
+    if !x.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let dq = x.rows(0, n).into_owned();
+    let df = Matrix2::new(x[(n, 0)], x[(n, 1)], x[(n + 1, 0)], x[(n + 1, 1)]);
+    Some((dq, df))
+}
+
+/// `dF / d tip` at `(q, F)`, NaN where the KKT matrix is singular.
+pub(crate) fn kkt_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Matrix2<f64> {
+    sensitivities(chain, q, f)
+        .map(|(_, df)| df)
+        .unwrap_or_else(|| Matrix2::from_element(f64::NAN))
+}
+
+/// Tip stiffness `dF / d tip` (2 x 2; rows `fx, fy`, columns `x, y`) of the chain at angles `q`
+/// under the tip force `(fx, fy)`, from `[[H, -J^T], [J, 0]] [dq; dF] = [0; I]` (valid with
+/// passive joints). NaN entries where the KKT matrix is singular (e.g. a straight chain).
+/// `d axial_load / d dx` at fixed `dy` is entry `(0, 0)`.
+pub fn tip_stiffness(chain: &Chain, q: &[f64], fx: f64, fy: f64) -> Result<Matrix2<f64>> {
+    chain.check_angles("angles", q)?;
+    super::check_finite("fx", fx)?;
+    super::check_finite("fy", fy)?;
+    Ok(kkt_stiffness(chain, q, Vector2::new(fx, fy)))
+}
