@@ -105,6 +105,7 @@ pub fn lagrangian_hessian(chain: &Chain, q: &[f64], f: Vector2<f64>) -> DMatrix<
 ///
 /// Returns `None` when `J J^T` is singular (a straight chain, where the force is not
 /// determined by the shape alone).
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn tip_force(chain: &Chain, q: &[f64]) -> Option<Vector2<f64>> {
     let j = jacobian(chain, q);
     let tau = nalgebra::DVector::from_vec(torques(chain, q));

@@ -160,6 +160,7 @@ impl PyChain {
         h.finish()
     }
 
+    #[allow(clippy::type_complexity)]
     fn __reduce__<'py>(
         slf: &Bound<'py, Self>,
     ) -> PyResult<(

@@ -241,9 +241,9 @@ impl Stable<'_> {
                     let l = c.lengths();
                     let mut th = 0.0;
                     let mut lth2 = 0.0;
-                    for j in 0..n {
-                        th += m1.q[j];
-                        lth2 += l[j] * th * th;
+                    for (lj, qj) in l.iter().zip(&m1.q) {
+                        th += qj;
+                        lth2 += lj * th * th;
                     }
                     let mu = if dn > 0.0 {
                         (2.0 * dn.max(1e-300) / lth2).sqrt()
@@ -303,9 +303,13 @@ impl Stable<'_> {
                     None => (self.st.q.clone(), self.st.f, 0.0),
                 };
                 let mut good = None;
+                let mut branch_continues = false;
                 if let Some((qn, fnew)) = kkt::newton(c, tgt, &qp, fp, 30) {
-                    if max_abs_diff(&qn, &qp) <= 0.1 + 2.0 * tmax && reduced::is_min(c, &qn, fnew) {
-                        good = Some((qn, fnew));
+                    if max_abs_diff(&qn, &qp) <= 0.1 + 2.0 * tmax {
+                        branch_continues = true;
+                        if reduced::is_min(c, &qn, fnew) {
+                            good = Some((qn, fnew));
+                        }
                     }
                 }
                 if let Some((q, f)) = good {
@@ -326,7 +330,7 @@ impl Stable<'_> {
                 })?;
                 let la = equilibrium_label(c.lengths(), &new.q);
                 self.events.push(Event {
-                    kind: jump_kind(&lb, &la),
+                    kind: jump_kind(branch_continues),
                     index,
                     dx: dn,
                     axial_load: -prev.f.x,
@@ -380,7 +384,8 @@ fn follow_stable(
     Ok((rows, s.events))
 }
 
-/// True if continuation from `(q, F)` at `d0` reaches the state `q1` at `d1`.
+/// Continuation of `(q, F)` from `d0` to `d1`: (whether it reaches the state `q1`, whether
+/// the branch exists up to `d1` at all).
 fn continues(
     chain: &Chain,
     q: &[f64],
@@ -389,7 +394,7 @@ fn continues(
     d1: f64,
     dy: f64,
     q1: &[f64],
-) -> bool {
+) -> (bool, bool) {
     let n = chain.n();
     let sum_l = chain.total_length();
     let steps = (((d1 - d0).abs() / (0.01 * sum_l)).ceil() as usize).max(1);
@@ -414,10 +419,10 @@ fn continues(
                 q = qn;
                 f = fnew;
             }
-            None => return false,
+            None => return (false, false),
         }
     }
-    max_abs_diff(&q, q1) < 1e-6
+    (max_abs_diff(&q, q1) < 1e-6, true)
 }
 
 fn follow_global(
@@ -466,10 +471,9 @@ fn follow_global(
             let (p, r) = (&rows[i - 1], &rows[i]);
             if p.label == "straight" && r.label != "straight" {
                 Some(EventKind::Bifurcation)
-            } else if p.label != "straight"
-                && !continues(chain, &p.q, p.f, dxs[i - 1], dxs[i], dy, &r.q)
-            {
-                Some(jump_kind(&p.label, &r.label))
+            } else if p.label != "straight" {
+                let (reached, exists) = continues(chain, &p.q, p.f, dxs[i - 1], dxs[i], dy, &r.q);
+                (!reached).then(|| jump_kind(exists))
             } else {
                 None
             }

@@ -2,9 +2,12 @@
 //!
 //! - `bifurcation`: a straight chain leaves the straight shape (recorded at the first point
 //!   with `dx > 0`, `axial_load` = the critical force of the straight chain).
-//! - `buckling` / `snap`: the followed branch stops being stable (an eigenvalue of `Z^T H Z`
-//!   crosses zero or continuation fails at a fold) and the state jumps to another stable
-//!   branch; `buckling` when the label letters change (`Z -> U`), `snap` when they do not.
+//! - `buckling` / `snap`: the followed branch stops being stable and the state moves to another
+//!   stable branch. `buckling` when the branch goes on as an unstable equilibrium (an
+//!   eigenvalue of `Z^T H Z` crosses zero at a bifurcation: the 3-link Z shape of the paper,
+//!   which then turns into a U shape), `snap` when it ends at a fold in the deflection
+//!   (snap-through). The label letters are not used: at a bifurcation the new branch starts
+//!   with the old shape and changes letters only later.
 //! - `quasi-buckling`: the branch stays stable but the tangent stiffness `d axial_load / d dx`
 //!   falls by a factor `>= ratio` (default 5) within a window of `window * sum L` (default
 //!   0.05); one event per collapse, at its steepest fall.
@@ -51,9 +54,12 @@ pub fn letters(label: &str) -> &str {
     label.trim_end_matches(['+', '-'])
 }
 
-/// `buckling` when the letters change, else `snap`.
-pub fn jump_kind(before: &str, after: &str) -> EventKind {
-    if letters(before) != letters(after) {
+/// Kind of a loss of stability by the topology of the followed branch: `buckling` when it goes
+/// on past the critical point as an unstable equilibrium (a bifurcation: another branch takes
+/// over, as in the 3-link Z case), `snap` when it ends there (a fold in the deflection:
+/// snap-through).
+pub fn jump_kind(branch_continues: bool) -> EventKind {
+    if branch_continues {
         EventKind::Buckling
     } else {
         EventKind::Snap

@@ -140,7 +140,7 @@ impl Grid {
         let ddx = t.x - self.px[p];
         let ddy = t.y - self.py[p];
         let c2 = (ddx * ddx + ddy * ddy - a * a - b * b) / (2.0 * a * b);
-        if !(c2.abs() <= 1.0) {
+        if c2.is_nan() || c2.abs() > 1.0 {
             return None;
         }
         let s2 = sgn * (1.0 - c2 * c2).sqrt();
@@ -255,7 +255,7 @@ impl Grid {
                         lo = lo.min(v);
                         hi = hi.max(v);
                     }
-                    if !ok || !(lo <= 0.0 && hi >= 0.0) {
+                    if !(ok && lo <= 0.0 && hi >= 0.0) {
                         ok = false;
                         break;
                     }
@@ -289,9 +289,8 @@ impl Grid {
                     continue;
                 }
                 let (mut is_min, mut is_max, mut any) = (true, true, false);
-                for a in 0..m {
+                for (a, &s) in stride.iter().enumerate() {
                     let i = coord(p, a);
-                    let s = stride[a];
                     for nb in [i.checked_sub(1).map(|_| p - s), (i + 1 < g).then(|| p + s)]
                         .into_iter()
                         .flatten()
