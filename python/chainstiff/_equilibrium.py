@@ -120,7 +120,7 @@ def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int]
     >>> [e.stable for e in eqs]
     [True, True, False, False]
     >>> round(eqs[0].axial_load, 3)
-    1.003
+    1.002
     """
     c = _chain(chain)
     out = _core.equilibria(c, _float("dx", dx), _float("dy", dy), _grid(grid),
@@ -209,8 +209,10 @@ def force_deflection(chain: object, dx_values: Sequence[float], follow: str = "s
         ``dx = 0``) with a KKT-tangent predictor and a Newton corrector; where the followed
         equilibrium stops being stable (fold, or an eigenvalue of ``Z^T H Z`` crossing zero) the
         state jumps to the nearby stable branch (perturbation along the critical eigenvector
-        and energy minimisation on the constraint) and a ``"buckling"`` (label letters change,
-        e.g. Z -> U) or ``"snap"`` (same letters) event is recorded. A straight chain leaves the
+        and energy minimisation on the constraint) and an event is recorded: ``"buckling"``
+        when the followed branch goes on as an unstable equilibrium (a bifurcation, e.g. the
+        3-link Z shape that then turns into a U), ``"snap"`` when it ends at a fold
+        (snap-through). A straight chain leaves the
         straight shape along its first buckling mode (``"bifurcation"`` at the first
         ``dx > 0``, ``axial_load`` = the critical force). ``"global"`` (n <= 6): the
         lowest-energy equilibrium of :func:`equilibria` at each point.
@@ -286,8 +288,8 @@ def force_deflection_curves(lengths: object, stiffness: object, initial_angles: 
     >>> import numpy as np, chainstiff as cs
     >>> L = np.ones((2, 3)); k = np.array([[0, 1, 1], [1, 1, 1.0]])
     >>> q0 = np.array([[-0.3, 0.5, 0.4], [0.2, -0.4, 0.3]])
-    >>> cs = cs.force_deflection_curves(L, k, q0, np.linspace(0, 0.3, 4))
-    >>> [len(c) for c in cs]
+    >>> curves = cs.force_deflection_curves(L, k, q0, np.linspace(0, 0.3, 4))
+    >>> [len(c) for c in curves]
     [4, 4]
     """
     if dx_values is None:

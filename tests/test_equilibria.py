@@ -1,0 +1,170 @@
+"""Equilibria (grid energy method + KKT Newton), force control and tip stiffness."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import chainstiff as cs
+from _helpers import reduced_hessian_eigs, tip
+
+
+def test_three_link_straight_four_branches():
+    c = cs.Chain([1, 1, 1], [0, 1, 1])
+    eqs = cs.equilibria(c, 1e-3)
+    assert [e.label for e in eqs] == ["U+", "U-", "Z+", "Z-"]
+    for e in eqs:
+        want = 1.0 if e.label.startswith("U") else 3.0  # k/L and 3k/L (eqs. 16, 20)
+        assert e.axial_load == pytest.approx(want, rel=5e-3)
+        assert e.stable == e.label.startswith("U")
+        assert e.kind == ("min" if e.stable else "max")
+        assert abs(e.fy) < 1e-9
+        assert e.dx == pytest.approx(1e-3, abs=1e-12)
+
+
+def test_four_link_straight_fig16():
+    c = cs.Chain.uniform(4)
+    eqs = cs.equilibria(c, 0.5)
+    assert [e.label for e in eqs if e.stable] == ["U+", "U-"]
+    unstable = {e.label.rstrip("+-") for e in eqs if not e.stable}
+    assert unstable == {"Z", "ZU"}
+    for e in eqs:
+        assert np.all(np.isfinite(e.tip_stiffness))
+        assert e.energy >= eqs[0].energy - 1e-12
+
+
+def test_table1_u_shape_min_saddle_max():
+    # Fig. 11: the U shape at dx = 0.4 has one minimum, one saddle and one maximum (q4 > 0 sheet)
+    c = cs.Chain([1] * 4, [1] * 4, [-0.3179, 0.0558, 0.3804, 0.3524])
+    eqs = cs.equilibria(c, 0.4)
+    kinds = [e.kind for e in eqs]
+    assert kinds[0] == "min" and eqs[0].label.startswith("U")
+    assert "saddle" in kinds and "max" in kinds
+    for e in eqs:
+        w = reduced_hessian_eigs(c.lengths, c.stiffness, e.angles, (e.fx, e.fy))
+        if e.kind == "min":
+            assert np.all(w > 0)
+        elif e.kind == "max":
+            assert np.all(w < 0)
+
+
+def test_equilibria_satisfy_kkt():
+    c = cs.Chain([1.0, 0.7, 1.3, 0.9], [0.0, 2.0, 1.0, 1.5], [0.3, -0.4, 0.5, -0.2])
+    p0 = tip(c.lengths, c.initial_angles)
+    for e in cs.equilibria(c, 0.35, 0.1):
+        p = tip(c.lengths, e.angles)
+        assert np.allclose(p, p0 + [-0.35, 0.1], atol=1e-12)
+        th = np.cumsum(e.angles)
+        L = np.asarray(c.lengths)
+        J = np.stack([-np.cumsum((L * np.sin(th))[::-1])[::-1],
+                      np.cumsum((L * np.cos(th))[::-1])[::-1]])
+        torque = np.asarray(c.stiffness) * (e.angles - c.initial_angles)
+        assert np.allclose(torque, J.T @ [e.fx, e.fy], atol=1e-10)
+
+
+def test_two_link_has_two_elbows_both_stable():
+    a = math.pi / 6
+    c = cs.Chain([1, 1], [0, 1], [a, -2 * a])
+    eqs = cs.equilibria(c, 0.2)
+    assert len(eqs) == 2 and all(e.stable for e in eqs)
+    q = math.acos(math.cos(a) - 0.1) - a
+    assert eqs[0].axial_load == pytest.approx(2 * q / math.sin(a + q), rel=1e-12)
+
+
+def test_force_control_and_tip_stiffness():
+    c = cs.Chain([1, 1, 1], [1, 1, 1], [0.3, -0.6, 0.4])
+    e = cs.equilibria(c, 0.2)[0]
+    f = cs.equilibrium_under_force(c, e.fx, e.fy, start=e.angles)
+    assert np.allclose(f.angles, e.angles, atol=1e-9)
+    K = cs.tip_stiffness(c, e.angles, e.fx, e.fy)
+    assert K.shape == (2, 2)
+    assert np.allclose(K, e.tip_stiffness, rtol=1e-9, atol=1e-12)
+    # finite differences of the force along the equilibrium family
+    h = 1e-6
+    near = lambda d: min(cs.equilibria(c, d), key=lambda x: np.abs(x.angles - e.angles).max())  # noqa: E731
+    dfx = (near(0.2 - h).fx - near(0.2 + h).fx) / (2 * h)  # d fx / d x (x = x0 - dx)
+    assert dfx == pytest.approx(K[0, 0], rel=1e-5)
+    g = cs.equilibrium_under_force(c, -0.05, 0.02)
+    assert g.kind == "min" and g.stable
+
+
+def test_force_control_large_force_still_converges_or_raises_typed():
+    c = cs.Chain([1, 1], [1, 1])
+    try:
+        e = cs.equilibrium_under_force(c, -1e6, 3e5, start=[3.0, -3.0])
+    except cs.ConvergenceError:
+        return
+    th = np.cumsum(e.angles)
+    J = np.array([[-np.sin(th).sum(), -np.sin(th[1])], [np.cos(th).sum(), np.cos(th[1])]])
+    assert np.allclose(e.angles, J.T @ [e.fx, e.fy], rtol=0, atol=1e-12 * 1e6 * 2 * 10)
+
+
+@pytest.mark.parametrize("call, name", [
+    (lambda c: cs.equilibria(c, float("nan")), "dx"),
+    (lambda c: cs.equilibria(c, 0.1, dy=float("inf")), "dy"),
+    (lambda c: cs.equilibria(c, 0.1, grid=2), "grid"),
+    (lambda c: cs.equilibria(c, 0.1, grid=2.5), "grid"),
+    (lambda c: cs.equilibria(c, 0.1, span=-1.0), "span"),
+    (lambda c: cs.equilibria(c, "a"), "dx"),
+    (lambda c: cs.equilibrium_under_force(c, float("nan"), 0.0), "fx"),
+    (lambda c: cs.equilibrium_under_force(c, 0.0, 0.0, start=[1.0]), "start"),
+    (lambda c: cs.equilibrium_under_force(c, 0.0, 0.0, start=[0, float("nan"), 0]), "start"),
+    (lambda c: cs.tip_stiffness(c, [0.0, 0.0], 0.0, 0.0), "angles"),
+    (lambda c: cs.tip_stiffness(c, [0.0, 0.0, 0.0], 0.0, float("nan")), "fy"),
+    (lambda c: cs.equilibria("not a chain", 0.1), "chain"),
+])
+def test_bad_input_names_the_argument(call, name):
+    c = cs.Chain([1, 1, 1], [0, 1, 1], [0.1, 0.2, -0.3])
+    with pytest.raises(ValueError, match=name):
+        call(c)
+
+
+def test_unreachable_and_long_chains():
+    c = cs.Chain([1, 1, 1], [0, 1, 1])
+    with pytest.raises(cs.UnreachableError):
+        cs.equilibria(c, -0.1)
+    with pytest.raises(cs.UnreachableError):
+        cs.equilibria(cs.Chain([3, 1], [1, 1]), 3.5)  # closer than the minimum reach 2
+    with pytest.raises(cs.InvalidInputError, match="n <= 6"):
+        cs.equilibria(cs.Chain.uniform(7), 0.1)
+
+
+def _chains(nmin=3, nmax=5):
+    @st.composite
+    def build(draw):
+        n = draw(st.integers(nmin, nmax))
+        fl = st.floats(0.5, 1.5)
+        L = [draw(fl) for _ in range(n)]
+        k = [draw(st.floats(0.5, 2.0)) for _ in range(n)]
+        if draw(st.booleans()):
+            k[0] = 0.0
+        q0 = [draw(st.floats(-0.7, 0.7)) for _ in range(n)]
+        frac = draw(st.floats(0.02, 0.3))
+        return cs.Chain(L, k, q0), frac * sum(L)
+    return build()
+
+
+@settings(max_examples=12)
+@given(_chains(3, 5))
+def test_equilibria_agree_with_reference(case):
+    ref = pytest.importorskip("chainstiff.reference")
+    chain, dx = case
+    grid = {3: 181, 4: 61, 5: 21}[chain.n]
+    mine = cs.equilibria(chain, dx, grid=grid)
+    theirs = ref.equilibria(chain, dx, grid=grid)
+    # the same equilibria (as sets of shapes) with the same loads
+    assert len(mine) == len(theirs)
+    for e in theirs:
+        m = min(mine, key=lambda x: np.abs(x.angles - e.angles).max())
+        assert np.abs(m.angles - e.angles).max() < 1e-7
+        assert m.fx == pytest.approx(e.fx, abs=1e-8)
+        assert m.fy == pytest.approx(e.fy, abs=1e-8)
+        assert m.kind == e.kind and m.label == e.label
+    for e in mine:
+        w = reduced_hessian_eigs(chain.lengths, chain.stiffness, e.angles, (e.fx, e.fy))
+        if e.stable:
+            assert np.all(w > 0)
