@@ -110,7 +110,6 @@ def test_global_matches_reference_on_table1():
     c = cs.Chain([1] * 4, [1] * 4, TABLE1_Z)
     dxs = np.linspace(0, 1.0, 21)
     a = cs.force_deflection(c, dxs, "global", grid=61)
-    b = ref.force_deflection(c, dxs, "global") if False else None  # noqa: F841 (grid fixed below)
     eqs = [ref.equilibria(c, d, grid=61)[0] for d in dxs]
     assert np.allclose(a.axial_load, [e.axial_load for e in eqs], atol=1e-8)
     assert a.labels == tuple(e.label for e in eqs)
