@@ -1,1 +1,250 @@
-//! Straight-chain buckling (DESIGN §2). Filled in by the buckling work.
+//! Straight-chain buckling (DESIGN §2, paper section 4): critical force and buckling modes.
+//!
+//! Boundary condition: base pinned at the origin, tip guided along the x axis (`dy = 0`,
+//! rotation free), compressive axial load `P = -fx > 0` (force units). Joint angles in
+//! radians, lengths in length units, stiffnesses in force x length / radian, so loads are
+//! `k / L`-like.
+//!
+//! Three solvers of the same eigenproblem:
+//! - [`Method::Paper`] ([`paper`]): Algorithm 1 as written, eigenvalues of `B^-1 A` (eq. 33-36).
+//! - [`Method::Dense`] ([`dense`]): the symmetric-definite pencil `P y = lambda T y` of
+//!   [`pencil`], all `n - 1` modes, O(n^3).
+//! - [`Method::Banded`] ([`banded`]): the lowest modes of the same pencil in O(n) each.
+//!
+//! [`batch`] runs the critical force of many chains in parallel.
+
+pub mod banded;
+pub mod batch;
+pub mod dense;
+pub mod paper;
+pub mod pencil;
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::chain::Chain;
+use crate::error::{Error, Result};
+use crate::shape;
+
+pub use batch::{critical_forces, OnInvalid, RowError};
+
+/// Which solver computes the buckling loads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// Dense below [`AUTO_CROSSOVER`] links, banded above (and banded for the critical force
+    /// alone wherever it is faster, which is every n; see [`critical_force`]).
+    Auto,
+    /// The paper's Algorithm 1 (eigenvalues of `B^-1 A`), for reproduction; also returns the
+    /// `n + 1` eigenvalues.
+    Paper,
+    /// Dense symmetric-definite pencil, every mode.
+    Dense,
+    /// Banded pencil, the lowest `count` modes in O(n) each.
+    Banded,
+}
+
+impl Method {
+    /// The method's name as accepted by [`FromStr`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Auto => "auto",
+            Method::Paper => "paper",
+            Method::Dense => "dense",
+            Method::Banded => "banded",
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(Method::Auto),
+            "paper" => Ok(Method::Paper),
+            "dense" => Ok(Method::Dense),
+            "banded" => Ok(Method::Banded),
+            _ => Err(Error::invalid(
+                "method",
+                None,
+                format!("must be one of 'auto', 'paper', 'dense', 'banded', got {s:?}"),
+            )),
+        }
+    }
+}
+
+/// Number of links up to which [`Method::Auto`] uses the dense solver for
+/// [`buckling_modes`] (measured crossover, see `benches/bench_buckling.py`).
+pub const AUTO_CROSSOVER: usize = 24;
+
+/// Largest chain for which [`Method::Auto`] with `count = None` returns every mode with the
+/// dense solver; longer chains get the lowest mode only (banded).
+pub const AUTO_ALL_MODES_MAX: usize = 1000;
+
+/// One buckling mode of a straight chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mode {
+    /// Axial compressive load `P` of this mode (force units).
+    pub load: f64,
+    /// Joint angles `q` of the mode shape; `(q, fy)` has unit norm, first non-zero angle > 0.
+    pub angles: Vec<f64>,
+    /// Transverse tip reaction `fy` of the guide for this shape (same scaling as `angles`).
+    pub transverse_reaction: f64,
+    /// Eq. 39 from `q`: `sum k q^2 / sum_s L_s (sum_{j<=s} q_j)^2`; equals `load`.
+    pub energy_factor: f64,
+    /// 1 + sign changes of the node lateral displacements.
+    pub half_waves: usize,
+    /// Joint sign pattern, e.g. `"+---"`.
+    pub signs: String,
+    /// `"U"`, `"Z"` or `"ZU"`.
+    pub label: &'static str,
+    /// True for the lowest mode only.
+    pub stable: bool,
+}
+
+/// Result of [`buckling_modes`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BucklingAnalysis {
+    /// Lowest buckling load (force units); `0.0` for a mechanism.
+    pub critical_force: f64,
+    /// Modes, lowest load first.
+    pub modes: Vec<Mode>,
+    /// [`Method::Paper`] only: the `n + 1` eigenvalues `lambda = -1/P` of `B^-1 A`, ascending
+    /// (two exact zeros; `-inf` for the zero-load modes of a mechanism, where `B` is singular).
+    pub eigenvalues: Option<Vec<f64>>,
+    /// The solver actually used (never `Auto`).
+    pub method: Method,
+}
+
+/// Number of passive joints (`k == 0`). Two or more make the chain a mechanism.
+pub(crate) fn passive_count(stiffness: &[f64]) -> usize {
+    stiffness.iter().filter(|&&k| k == 0.0).count()
+}
+
+/// Buckling concerns the straight chain; a bent unloaded shape has no bifurcation.
+fn check_straight(chain: &Chain) -> Result<()> {
+    if let Some(i) = chain.initial_angles().iter().position(|&v| v != 0.0) {
+        return Err(Error::invalid(
+            "initial_angles",
+            Some(i),
+            format!(
+                "must be 0 for buckling analysis (the chain must be straight), got {}",
+                chain.initial_angles()[i]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Builds a [`Mode`] from joint angles `q` (any scale and sign) at `load`.
+pub(crate) fn make_mode(
+    lengths: &[f64],
+    stiffness: &[f64],
+    mut q: Vec<f64>,
+    fy: Option<f64>,
+    load: f64,
+    stable: bool,
+) -> Mode {
+    let mut fy = fy.unwrap_or_else(|| pencil::transverse_reaction(lengths, stiffness, &q, load));
+    let norm = (q.iter().map(|v| v * v).sum::<f64>() + fy * fy).sqrt();
+    let qmax = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let first = q.iter().find(|v| v.abs() > 1e-8 * qmax).copied().unwrap_or(1.0);
+    let s = if first < 0.0 { -1.0 } else { 1.0 } / if norm > 0.0 { norm } else { 1.0 };
+    q.iter_mut().for_each(|v| *v *= s);
+    fy *= s;
+    let energy_factor = pencil::energy_factor(lengths, stiffness, &q);
+    let half_waves = shape::half_waves(&shape::mode_lateral(lengths, &q));
+    let signs = shape::signs(&q);
+    let label = shape::label(half_waves, &signs);
+    Mode {
+        load,
+        angles: q,
+        transverse_reaction: fy,
+        energy_factor,
+        half_waves,
+        signs,
+        label,
+        stable,
+    }
+}
+
+fn check_count(n: usize, count: Option<usize>) -> Result<Option<usize>> {
+    match count {
+        Some(c) if c == 0 || c > n - 1 => Err(Error::invalid(
+            "count",
+            None,
+            format!("must be between 1 and n - 1 = {}, got {c}", n - 1),
+        )),
+        c => Ok(c),
+    }
+}
+
+/// Buckling modes of the straight `chain`, lowest load first.
+///
+/// `count` limits the number of modes (`1..=n-1`); `None` means every mode for
+/// [`Method::Paper`] and [`Method::Dense`], the lowest one for [`Method::Banded`], and for
+/// [`Method::Auto`] every mode (dense) when `n <= AUTO_ALL_MODES_MAX`, else the lowest
+/// (banded). With `Some(c)`, `Auto` is dense for `n <= AUTO_CROSSOVER`, banded above.
+///
+/// Errors: [`Error::InvalidInput`] for a bent chain (`initial_angles`) or a bad `count`;
+/// [`Error::NoConvergence`] when an eigensolver fails (never a wrong number).
+pub fn buckling_modes(
+    chain: &Chain,
+    method: Method,
+    count: Option<usize>,
+) -> Result<BucklingAnalysis> {
+    check_straight(chain)?;
+    let n = chain.n();
+    let count = check_count(n, count)?;
+    let resolved = match method {
+        Method::Auto => match count {
+            None if n <= AUTO_ALL_MODES_MAX => Method::Dense,
+            None => Method::Banded,
+            Some(_) if n <= AUTO_CROSSOVER => Method::Dense,
+            Some(_) => Method::Banded,
+        },
+        m => m,
+    };
+    let (l, k) = (chain.lengths(), chain.stiffness());
+    match resolved {
+        Method::Paper => paper::analysis(l, k, count),
+        Method::Dense => dense::analysis(l, k, count),
+        _ => banded::analysis(l, k, count.unwrap_or(1)),
+    }
+}
+
+/// Critical (lowest) buckling load of the straight `chain` (force units, `>= 0`; `0.0` for a
+/// mechanism). [`Method::Auto`] uses the banded solver, which is the fastest at every `n`
+/// (see `benches/bench_buckling.py`), and falls back to the dense one should it not converge.
+pub fn critical_force(chain: &Chain, method: Method) -> Result<f64> {
+    check_straight(chain)?;
+    let (l, k) = (chain.lengths(), chain.stiffness());
+    match method {
+        Method::Paper => paper::analysis(l, k, Some(1)).map(|a| a.critical_force),
+        Method::Dense => dense::analysis(l, k, Some(1)).map(|a| a.critical_force),
+        Method::Banded => banded::critical_force(l, k),
+        Method::Auto => match banded::critical_force(l, k) {
+            Err(Error::NoConvergence { .. }) if chain.n() <= 2000 => {
+                dense::analysis(l, k, Some(1)).map(|a| a.critical_force)
+            }
+            r => r,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_parses() {
+        assert_eq!("banded".parse::<Method>().unwrap(), Method::Banded);
+        let e = "qr".parse::<Method>().unwrap_err();
+        assert!(e.to_string().starts_with("method must be one of"));
+    }
+}

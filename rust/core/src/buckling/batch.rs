@@ -1,0 +1,139 @@
+//! Critical forces of many chains at once: row-major `(B, n)` lengths and stiffnesses, one
+//! load per row, in parallel on the current rayon pool.
+//!
+//! Each row is validated and solved independently by the banded solver (O(n), exact: the
+//! same numbers as single calls) with a per-thread [`Banded`] workspace, so there is no
+//! allocation per row and the results do not depend on the number of threads or on how rows
+//! are split among them.
+
+use std::fmt;
+use std::str::FromStr;
+use std::sync::Mutex;
+
+use rayon::prelude::*;
+
+use super::banded::Banded;
+use crate::chain::validate;
+use crate::error::Error;
+
+/// What a batch does with a row that is not a valid chain (or whose solve fails).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnInvalid {
+    /// Fail with the error of the first bad row (lowest index).
+    Raise,
+    /// Write NaN for that row and go on.
+    Nan,
+}
+
+impl FromStr for OnInvalid {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self, Error> {
+        match s {
+            "raise" => Ok(OnInvalid::Raise),
+            "nan" => Ok(OnInvalid::Nan),
+            _ => Err(Error::invalid(
+                "on_invalid",
+                None,
+                format!("must be 'raise' or 'nan', got {s:?}"),
+            )),
+        }
+    }
+}
+
+/// A batch failure: the error of row `row` (or of the whole input when `row` is `None`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowError {
+    pub row: Option<usize>,
+    pub error: Error,
+}
+
+impl fmt::Display for RowError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.row {
+            Some(r) => write!(f, "row {r}: {}", self.error),
+            None => write!(f, "{}", self.error),
+        }
+    }
+}
+
+impl std::error::Error for RowError {}
+
+/// Rows handed to a rayon task at a time.
+const ROWS_PER_TASK: usize = 512;
+
+/// Critical force of each row of the row-major `(out.len(), n)` arrays `lengths` and
+/// `stiffness` into `out` (force units; `0.0` for a mechanism). `first_row` is the index of
+/// the first row in the caller's numbering (for error messages when the caller works in
+/// chunks).
+pub fn critical_forces(
+    lengths: &[f64],
+    stiffness: &[f64],
+    n: usize,
+    out: &mut [f64],
+    on_invalid: OnInvalid,
+    first_row: usize,
+) -> Result<(), RowError> {
+    let rows = out.len();
+    if lengths.len() != rows * n || stiffness.len() != rows * n {
+        return Err(RowError {
+            row: None,
+            error: Error::invalid(
+                "stiffness",
+                None,
+                format!(
+                    "must have the shape of lengths ({rows}, {n}), got {} values for {} lengths",
+                    stiffness.len(),
+                    lengths.len()
+                ),
+            ),
+        });
+    }
+    if rows == 0 {
+        return Ok(());
+    }
+    if n < 2 {
+        return Err(RowError {
+            row: None,
+            error: Error::invalid(
+                "lengths",
+                None,
+                format!("must have at least 2 links per row, got {n}"),
+            ),
+        });
+    }
+    let first_err: Mutex<Option<(usize, Error)>> = Mutex::new(None);
+    out.par_chunks_mut(ROWS_PER_TASK)
+        .enumerate()
+        .for_each_init(Banded::new, |ws, (c, chunk)| {
+            for (r, slot) in chunk.iter_mut().enumerate() {
+                let row = c * ROWS_PER_TASK + r;
+                let l = &lengths[row * n..(row + 1) * n];
+                let k = &stiffness[row * n..(row + 1) * n];
+                let res = validate(l, k).and_then(|_| ws.critical_force(l, k));
+                match res {
+                    Ok(v) => *slot = v,
+                    Err(e) => {
+                        *slot = f64::NAN;
+                        if on_invalid == OnInvalid::Raise {
+                            if let Ok(mut g) = first_err.lock() {
+                                let earlier = match g.as_ref() {
+                                    Some((r0, _)) => row < *r0,
+                                    None => true,
+                                };
+                                if earlier {
+                                    *g = Some((row, e));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    match first_err.into_inner() {
+        Ok(Some((row, error))) => Err(RowError {
+            row: Some(first_row + row),
+            error,
+        }),
+        _ => Ok(()),
+    }
+}
