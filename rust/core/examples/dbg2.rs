@@ -7,5 +7,9 @@ fn main() {
     let t = std::time::Instant::now();
     let p = critical_force(&c, Method::Banded).unwrap();
     let exact = 4.0 * nf * nf * (std::f64::consts::PI / (2.0 * nf)).sin().powi(2);
-    println!("{p:.17e} {exact:.17e} rel {:e} {:?}", (p - exact) / exact, t.elapsed());
+    println!(
+        "{p:.17e} {exact:.17e} rel {:e} {:?}",
+        (p - exact) / exact,
+        t.elapsed()
+    );
 }

@@ -1,6 +1,8 @@
 //! Buckling against the paper (Tables 2, 3), closed forms and between solvers.
 
-use chainstiff_core::buckling::{buckling_modes, critical_force, critical_forces, Method, OnInvalid};
+use chainstiff_core::buckling::{
+    buckling_modes, critical_force, critical_forces, Method, OnInvalid,
+};
 use chainstiff_core::Chain;
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -30,7 +32,11 @@ fn paper_table2_eigenvalues_and_vectors() {
     ];
     for (m, row) in a.modes.iter().zip(table) {
         for i in 0..4 {
-            assert!((m.angles[i] - row[i]).abs() < 1e-4, "{:?} vs {row:?}", m.angles);
+            assert!(
+                (m.angles[i] - row[i]).abs() < 1e-4,
+                "{:?} vs {row:?}",
+                m.angles
+            );
         }
         assert!((m.transverse_reaction + row[4]).abs() < 1e-4);
         let norm: f64 = m.angles.iter().map(|v| v * v).sum::<f64>() + m.transverse_reaction.powi(2);
@@ -45,7 +51,11 @@ fn paper_table3_loads_energy_factors_and_shapes() {
         let a = buckling_modes(&four(), method, None).unwrap();
         // Table 3 prints 3.5199 for the Z load: that is -1/lambda of the rounded -0.2841; the
         // exact load (and the table's own energy factor) is 3.5203.
-        let want = [(0.9240, "+---", "U", true), (2.3057, "+--+", "ZU", false), (3.5203, "+-+-", "Z", false)];
+        let want = [
+            (0.9240, "+---", "U", true),
+            (2.3057, "+--+", "ZU", false),
+            (3.5203, "+-+-", "Z", false),
+        ];
         assert_eq!(a.modes.len(), 3);
         for (m, (load, signs, label, stable)) in a.modes.iter().zip(want) {
             assert!((m.load - load).abs() < 1e-4, "{method} {}", m.load);
@@ -71,8 +81,12 @@ fn two_and_three_link_closed_forms() {
         let c2 = Chain::uniform(2, l, k, true).unwrap();
         let c3 = Chain::uniform(3, l, k, true).unwrap();
         for m in [Method::Paper, Method::Dense, Method::Banded, Method::Auto] {
-            assert!(rel(critical_force(&c2, m).unwrap(), 2.0 * k / l) < 1e-12, "{m}");
-            let a = buckling_modes(&c3, m, if m == Method::Banded { Some(2) } else { None }).unwrap();
+            assert!(
+                rel(critical_force(&c2, m).unwrap(), 2.0 * k / l) < 1e-12,
+                "{m}"
+            );
+            let a =
+                buckling_modes(&c3, m, if m == Method::Banded { Some(2) } else { None }).unwrap();
             assert!(rel(a.modes[0].load, k / l) < 1e-12, "{m}");
             assert!(rel(a.modes[1].load, 3.0 * k / l) < 1e-12, "{m}");
             assert_eq!(a.modes[0].label, "U");
@@ -104,11 +118,17 @@ fn mechanism_has_zero_critical_force() {
 
 fn random_chain(seed: &mut u64, n: usize, decades: f64, passive: bool) -> (Vec<f64>, Vec<f64>) {
     let mut next = || {
-        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (*seed >> 11) as f64 / (1u64 << 53) as f64
     };
-    let l: Vec<f64> = (0..n).map(|_| 10f64.powf(decades * (next() - 0.5))).collect();
-    let mut k: Vec<f64> = (0..n).map(|_| 10f64.powf(decades * (next() - 0.5))).collect();
+    let l: Vec<f64> = (0..n)
+        .map(|_| 10f64.powf(decades * (next() - 0.5)))
+        .collect();
+    let mut k: Vec<f64> = (0..n)
+        .map(|_| 10f64.powf(decades * (next() - 0.5)))
+        .collect();
     if passive {
         k[0] = 0.0;
     }
@@ -135,7 +155,10 @@ fn banded_matches_dense_on_random_chains() {
         }
         if n <= 40 {
             let p = buckling_modes(&c, Method::Paper, None).unwrap();
-            assert!(rel(p.critical_force, d.critical_force) < 1e-10, "trial {trial}");
+            assert!(
+                rel(p.critical_force, d.critical_force) < 1e-10,
+                "trial {trial}"
+            );
         }
     }
 }
@@ -150,7 +173,12 @@ fn paper_and_dense_agree_at_three_decades() {
         let d = buckling_modes(&c, Method::Dense, None).unwrap();
         let p = buckling_modes(&c, Method::Paper, None).unwrap();
         for (a, b) in p.modes.iter().zip(&d.modes) {
-            assert!(rel(a.load, b.load) < 1e-10, "trial {trial} n {n}: {} vs {}", a.load, b.load);
+            assert!(
+                rel(a.load, b.load) < 1e-10,
+                "trial {trial} n {n}: {} vs {}",
+                a.load,
+                b.load
+            );
         }
     }
 }
@@ -193,7 +221,10 @@ fn euler_limit_of_uniform_pinned_chain() {
         assert!(rel(p, exact) < 1e-9, "n {n}: {p} vs {exact}");
         let err = (pi * pi - p) / (pi * pi);
         let predicted = pi * pi / (12.0 * nf * nf);
-        assert!((err / predicted - 1.0).abs() < 2.0 / (nf * nf), "n {n}: {err} vs {predicted}");
+        assert!(
+            (err / predicted - 1.0).abs() < 2.0 / (nf * nf),
+            "n {n}: {err} vs {predicted}"
+        );
         assert!(err < prev_err / 50.0);
         prev_err = err;
     }
@@ -213,7 +244,12 @@ fn batch_matches_single_calls_and_reports_rows() {
     let mut out = vec![0.0; rows];
     critical_forces(&l, &k, n, &mut out, OnInvalid::Raise, 0).unwrap();
     for r in (0..rows).step_by(97) {
-        let c = Chain::new(l[r * n..(r + 1) * n].to_vec(), k[r * n..(r + 1) * n].to_vec(), None).unwrap();
+        let c = Chain::new(
+            l[r * n..(r + 1) * n].to_vec(),
+            k[r * n..(r + 1) * n].to_vec(),
+            None,
+        )
+        .unwrap();
         assert_eq!(out[r], critical_force(&c, Method::Banded).unwrap());
     }
     k[3 * n + 1] = -1.0;

@@ -81,7 +81,13 @@ impl Banded {
     fn setup(&mut self, lengths: &[f64], stiffness: &[f64]) {
         self.pen.assemble(lengths, stiffness);
         let m = self.pen.m();
-        for v in [&mut self.d, &mut self.l1, &mut self.l2, &mut self.x, &mut self.w] {
+        for v in [
+            &mut self.d,
+            &mut self.l1,
+            &mut self.l2,
+            &mut self.x,
+            &mut self.w,
+        ] {
             v.clear();
             v.resize(m, 0.0);
         }
@@ -199,7 +205,11 @@ impl Banded {
         let mut s = 0.0;
         for i in 0..m {
             s += lengths[i];
-            let bump = if j == 0 { s * (total - s) / (total * total) } else { 0.0 };
+            let bump = if j == 0 {
+                s * (total - s) / (total * total)
+            } else {
+                0.0
+            };
             let r = lcg(&mut seed);
             self.x[i] = bump + if j == 0 { 1e-3 * r } else { r };
         }
@@ -343,7 +353,12 @@ impl Banded {
         let m = self.pen.m();
         let mut ty = vec![0.0; m];
         self.pen.t_mul(&self.x, &mut ty);
-        let nrm: f64 = ty.iter().zip(&self.x).map(|(a, b)| a * b).sum::<f64>().sqrt();
+        let nrm: f64 = ty
+            .iter()
+            .zip(&self.x)
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            .sqrt();
         let y: Vec<f64> = self.x.iter().map(|v| v / nrm).collect();
         ty.iter_mut().for_each(|v| *v /= nrm);
         self.found.push((y, ty));

@@ -6,9 +6,10 @@
 //! allocation per row and the results do not depend on the number of threads or on how rows
 //! are split among them.
 
+use std::collections::HashMap;
 use std::fmt;
 use std::str::FromStr;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use rayon::prelude::*;
 
@@ -136,4 +137,44 @@ pub fn critical_forces(
         }),
         _ => Ok(()),
     }
+}
+
+/// Runs `f` on a rayon pool of `threads` threads (`None`: the global pool, all cores).
+/// Pools are built once per thread count and cached, so repeated calls cost no pool creation.
+pub fn with_threads<R: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce() -> R + Send,
+) -> Result<R, Error> {
+    let Some(t) = threads else {
+        return Ok(f());
+    };
+    if t == 0 {
+        return Err(Error::invalid(
+            "threads",
+            None,
+            "must be >= 1 or None, got 0",
+        ));
+    }
+    static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
+    let pool = {
+        let mut g = POOLS
+            .get_or_init(|| Mutex::new(HashMap::new()))
+            .lock()
+            .map_err(|_| Error::invalid("threads", None, "thread-pool cache is poisoned"))?;
+        match g.get(&t) {
+            Some(p) => p.clone(),
+            None => {
+                let p = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| {
+                        Error::invalid("threads", None, format!("could not start {t} threads: {e}"))
+                    })?;
+                let p = Arc::new(p);
+                g.insert(t, p.clone());
+                p
+            }
+        }
+    };
+    Ok(pool.install(f))
 }

@@ -108,7 +108,10 @@ pub fn analysis(
         .collect();
     loads.sort_by(|a, b| a.0.total_cmp(&b.0));
     if loads.iter().any(|(v, _)| !v.is_finite()) {
-        return Err(no_convergence("the Rayleigh refinement (non-finite load)", n));
+        return Err(no_convergence(
+            "the Rayleigh refinement (non-finite load)",
+            n,
+        ));
     }
     let take = count.unwrap_or(m).min(m);
     let mut q = vec![0.0; n];

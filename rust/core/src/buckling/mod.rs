@@ -126,21 +126,6 @@ pub(crate) fn passive_count(stiffness: &[f64]) -> usize {
     stiffness.iter().filter(|&&k| k == 0.0).count()
 }
 
-/// Buckling concerns the straight chain; a bent unloaded shape has no bifurcation.
-fn check_straight(chain: &Chain) -> Result<()> {
-    if let Some(i) = chain.initial_angles().iter().position(|&v| v != 0.0) {
-        return Err(Error::invalid(
-            "initial_angles",
-            Some(i),
-            format!(
-                "must be 0 for buckling analysis (the chain must be straight), got {}",
-                chain.initial_angles()[i]
-            ),
-        ));
-    }
-    Ok(())
-}
-
 /// Builds a [`Mode`] from joint angles `q` (any scale and sign) at `load`.
 pub(crate) fn make_mode(
     lengths: &[f64],
@@ -153,7 +138,11 @@ pub(crate) fn make_mode(
     let mut fy = fy.unwrap_or_else(|| pencil::transverse_reaction(lengths, stiffness, &q, load));
     let norm = (q.iter().map(|v| v * v).sum::<f64>() + fy * fy).sqrt();
     let qmax = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
-    let first = q.iter().find(|v| v.abs() > 1e-8 * qmax).copied().unwrap_or(1.0);
+    let first = q
+        .iter()
+        .find(|v| v.abs() > 1e-8 * qmax)
+        .copied()
+        .unwrap_or(1.0);
     let s = if first < 0.0 { -1.0 } else { 1.0 } / if norm > 0.0 { norm } else { 1.0 };
     q.iter_mut().for_each(|v| *v *= s);
     fy *= s;
@@ -191,14 +180,16 @@ fn check_count(n: usize, count: Option<usize>) -> Result<Option<usize>> {
 /// [`Method::Auto`] every mode (dense) when `n <= AUTO_ALL_MODES_MAX`, else the lowest
 /// (banded). With `Some(c)`, `Auto` is dense for `n <= AUTO_CROSSOVER`, banded above.
 ///
-/// Errors: [`Error::InvalidInput`] for a bent chain (`initial_angles`) or a bad `count`;
+/// The chain's `initial_angles` are ignored: buckling concerns the straight chain with the
+/// same lengths and stiffnesses (as in `chainstiff.reference`).
+///
+/// Errors: [`Error::InvalidInput`] for a bad `count`;
 /// [`Error::NoConvergence`] when an eigensolver fails (never a wrong number).
 pub fn buckling_modes(
     chain: &Chain,
     method: Method,
     count: Option<usize>,
 ) -> Result<BucklingAnalysis> {
-    check_straight(chain)?;
     let n = chain.n();
     let count = check_count(n, count)?;
     let resolved = match method {
@@ -222,7 +213,6 @@ pub fn buckling_modes(
 /// mechanism). [`Method::Auto`] uses the banded solver, which is the fastest at every `n`
 /// (see `benches/bench_buckling.py`), and falls back to the dense one should it not converge.
 pub fn critical_force(chain: &Chain, method: Method) -> Result<f64> {
-    check_straight(chain)?;
     let (l, k) = (chain.lengths(), chain.stiffness());
     match method {
         Method::Paper => paper::analysis(l, k, Some(1)).map(|a| a.critical_force),

@@ -127,7 +127,13 @@ fn analysis_scaled(
     let mut loads: Vec<f64> = mu
         .iter()
         .filter(|v| **v != 0.0)
-        .map(|&v| if shift == 0.0 { -1.0 / v } else { shift - 1.0 / v })
+        .map(|&v| {
+            if shift == 0.0 {
+                -1.0 / v
+            } else {
+                shift - 1.0 / v
+            }
+        })
         .collect();
     loads.sort_by(|x, y| x.total_cmp(y));
     let zeros = passive.saturating_sub(1);
@@ -145,7 +151,13 @@ fn analysis_scaled(
         // lambda = -1/P; the zero eigenvalues stay 0, mechanism modes are at -infinity.
         let mut v: Vec<f64> = loads
             .iter()
-            .map(|&p| if p == 0.0 { f64::NEG_INFINITY } else { -1.0 / p })
+            .map(|&p| {
+                if p == 0.0 {
+                    f64::NEG_INFINITY
+                } else {
+                    -1.0 / p
+                }
+            })
             .collect();
         v.extend([0.0, 0.0]);
         v

@@ -1,0 +1,107 @@
+"""Rust vs NumPy-reference benchmarks for buckling; prints tables.
+
+Run with the release build: ``maturin develop --release && python benches/bench_buckling.py``.
+"""
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import chainstiff as cs
+
+try:
+    from chainstiff import reference as ref
+except ImportError:
+    ref = None
+
+
+def best(f, repeat=3):
+    t = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        t.append(time.perf_counter() - t0)
+    return min(t)
+
+
+def batch(rows, n, seed=0):
+    rng = np.random.default_rng(seed)
+    L = 10.0 ** rng.uniform(-1, 1, (rows, n))
+    K = 10.0 ** rng.uniform(-1, 1, (rows, n))
+    K[::4, 0] = 0.0
+    return L, K
+
+
+def table_batch():
+    print("critical_forces (all cores) vs reference.critical_forces")
+    print(f"{'rows':>8} {'n':>4} {'rust s':>9} {'us/chain':>9} {'ref s':>9} {'ratio':>8}")
+    for n in (4, 10, 40):
+        for rows in (10**5, 10**6):
+            L, K = batch(rows, n)
+            t = best(lambda: cs.critical_forces(L, K), 2 if rows == 10**6 else 3)
+            note = ""
+            if ref is not None:
+                sub = min(rows, 20_000 if n <= 10 else 5_000)
+                tr = best(lambda: ref.critical_forces(L[:sub], K[:sub]), 1) * rows / sub
+                note = "" if sub == rows else f" (ref timed on {sub} rows, scaled)"
+                print(f"{rows:>8} {n:>4} {t:9.4f} {t / rows * 1e6:9.3f} {tr:9.3f} {tr / t:8.1f}{note}")
+            else:
+                print(f"{rows:>8} {n:>4} {t:9.4f} {t / rows * 1e6:9.3f}")
+
+
+def table_single():
+    print("\nsingle n=4 chain, critical_force in a Python loop")
+    c = cs.Chain.uniform(4)
+    reps = 100_000
+    t = best(lambda: [cs.critical_force(c) for _ in range(reps)]) / reps
+    line = f"rust: {t * 1e6:.3f} us/call"
+    if ref is not None:
+        r = 2000
+        tr = best(lambda: [ref.critical_force(c) for _ in range(r)]) / r
+        line += f"   reference: {tr * 1e6:.1f} us/call   ratio {tr / t:.0f}"
+    print(line)
+
+
+_CHILD = """
+import resource, sys, time, chainstiff as cs
+n = int(sys.argv[1])
+c = cs.Chain.uniform(n, 1.0 / n, float(n), passive_base=True)
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t0 = time.perf_counter(); p = cs.critical_force(c, "banded"); t = time.perf_counter() - t0
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(t, p, peak / 1024, (peak - base) / 1024)
+"""
+
+
+def table_large():
+    print("\none chain, method='banded' (subprocess, RAYON_NUM_THREADS=1)")
+    print(f"{'n':>8} {'s':>8} {'ns/link':>8} {'load':>14} {'peak MB':>8} {'+MB':>6}")
+    env = dict(os.environ, RAYON_NUM_THREADS="1")
+    for n in (10**3, 10**4, 10**5, 10**6):
+        out = subprocess.run([sys.executable, "-c", _CHILD, str(n)], capture_output=True,
+                             text=True, env=env, check=True).stdout.split()
+        t, p, peak, inc = map(float, out)
+        print(f"{n:>8} {t:8.4f} {t / n * 1e9:8.1f} {p:14.10f} {peak:8.1f} {inc:6.1f}")
+
+
+def table_crossover():
+    print("\ndense (all modes) vs banded (lowest mode / critical force only), one chain")
+    print(f"{'n':>6} {'dense ms':>10} {'banded modes ms':>16} {'banded cf ms':>13}")
+    for n in (3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 128, 256):
+        L, K = batch(1, n, seed=n)
+        c = cs.Chain(L[0], K[0])
+        r = max(3, 2000 // n)
+        td = best(lambda: [cs.buckling_modes(c, "dense") for _ in range(r)]) / r
+        tb = best(lambda: [cs.buckling_modes(c, "banded", 1) for _ in range(r)]) / r
+        tc = best(lambda: [cs.critical_force(c, "banded") for _ in range(r)]) / r
+        print(f"{n:>6} {td * 1e3:10.4f} {tb * 1e3:16.4f} {tc * 1e3:13.4f}")
+
+
+if __name__ == "__main__":
+    table_batch()
+    table_single()
+    table_large()
+    table_crossover()
