@@ -268,7 +268,15 @@ impl Banded {
                 } else {
                     f64::INFINITY
                 };
-                let delta = (1e-9 + 1e3 * f64::EPSILON * cond).min(0.25);
+                let delta = 1e-9 + 1e3 * f64::EPSILON * cond;
+                if delta > 0.25 {
+                    // The Sturm counts of the assembled pencil are round-off at this
+                    // conditioning: refuse rather than return an uncertified number.
+                    return Err(self.fail(
+                        it,
+                        &format!("pencil too ill-conditioned to certify (cond ~ {cond:.1e})"),
+                    ));
+                }
                 let s = rho * (1.0 - delta);
                 if s <= lo || rho <= 0.0 {
                     return Ok(rho.max(0.0));
