@@ -185,7 +185,7 @@ def test_bad_chain_input(args, pattern):
 
 def test_bad_batch_input():
     L, K = _batch(4, 3)
-    with pytest.raises(cs.InvalidInputError, match=r"^row 0: lengths .*at least 2"):
+    with pytest.raises(cs.InvalidInputError, match=r"^lengths must have at least 2 links per row"):
         cs.critical_forces(L[:, :1], K[:, :1])
     with pytest.raises(cs.InvalidInputError, match="stiffness must have the shape of lengths"):
         cs.critical_forces(L, K[:, :2])

@@ -129,7 +129,10 @@ def test_batch_equals_single_and_names_rows():
     q0 = np.array([TABLE1_U, TABLE1_Z, (0.0,) * 4])
     dxs = np.linspace(0, 0.8, 17)
     curves = cs.force_deflection_curves(L, k, q0, dxs)
+    assert curves.axial_load.shape == (3, 17) and curves.angles.shape == (3, 17, 4)
+    assert len(curves) == 3
     for i, cv in enumerate(curves):
+        assert np.array_equal(curves.axial_load[i], cv.axial_load)
         one = cs.force_deflection(cs.Chain(L[i], k[i], q0[i]), dxs)
         assert np.array_equal(one.axial_load, cv.axial_load)
         assert np.array_equal(one.angles, cv.angles)

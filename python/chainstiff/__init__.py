@@ -9,7 +9,7 @@ pure-NumPy twin of the same functions.
 from __future__ import annotations
 
 from ._core import Chain, ConvergenceError, InvalidInputError, UnreachableError
-from ._results import BucklingAnalysis, Curve, Equilibrium, Event, Mode
+from ._results import BucklingAnalysis, Curve, Curves, Equilibrium, Event, Mode
 from ._buckling import *  # noqa: F401,F403
 from ._buckling import __all__ as _buckling_all
 from ._equilibrium import *  # noqa: F401,F403
@@ -36,6 +36,7 @@ __all__ = [
     "Equilibrium",
     "Event",
     "Curve",
+    "Curves",
     "reference",
     *_buckling_all,
     *_equilibrium_all,

@@ -12,7 +12,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 
 from . import _core
-from ._results import Curve, Equilibrium, Event
+from ._results import Curve, Curves, Equilibrium, Event
 
 __all__ = [
     "equilibria",
@@ -256,18 +256,18 @@ def force_deflection(chain: object, dx_values: Sequence[float], follow: str = "s
     return _curve(t, f)
 
 
-def force_deflection_curves(lengths: object, stiffness: object, initial_angles: object = None,
-                            dx_values: object = None, follow: str = "stable", *,
+def force_deflection_curves(lengths: object, stiffness: object, initial_angles: object,
+                            dx_values: object, follow: str = "stable", *,
                             dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
-                            quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> List[Curve]:
+                            quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> Curves:
     """Force-deflection curves of many chains on one sweep, in parallel (GIL released).
 
     Parameters
     ----------
     lengths, stiffness : array_like, shape (B, n)
         One chain per row.
-    initial_angles : array_like, shape (B, n), optional
-        Unloaded shapes (default: straight).
+    initial_angles : array_like, shape (B, n), or None
+        Unloaded shapes (``None``: straight).
     dx_values : array_like, shape (m,)
         The common sweep (finite, strictly increasing).
     follow, dy, grid, span, quasi_ratio, quasi_window
@@ -275,8 +275,11 @@ def force_deflection_curves(lengths: object, stiffness: object, initial_angles: 
 
     Returns
     -------
-    list of Curve
-        One per row, the same numbers as :func:`force_deflection` whatever the thread count.
+    Curves
+        ``(B, m)`` arrays ``fx, fy, axial_load, energy, stiffness, stable`` (``angles`` is
+        ``(B, m, n)``), per-chain ``labels`` and ``events``; ``curves[b]`` is row ``b``'s
+        :class:`Curve`, with the same numbers as :func:`force_deflection` whatever the thread
+        count.
 
     Raises
     ------
@@ -289,19 +292,19 @@ def force_deflection_curves(lengths: object, stiffness: object, initial_angles: 
     >>> L = np.ones((2, 3)); k = np.array([[0, 1, 1], [1, 1, 1.0]])
     >>> q0 = np.array([[-0.3, 0.5, 0.4], [0.2, -0.4, 0.3]])
     >>> curves = cs.force_deflection_curves(L, k, q0, np.linspace(0, 0.3, 4))
+    >>> curves.axial_load.shape
+    (2, 4)
     >>> [len(c) for c in curves]
     [4, 4]
     """
-    if dx_values is None:
-        raise _core.InvalidInputError("dx_values is required")
     f = _follow(follow)
     t = _core.force_deflection_curves(lengths, stiffness, initial_angles, dx_values, f,
                                       _float("dy", dy), _grid(grid), _float("span", span),
                                       _float("quasi_ratio", quasi_ratio),
                                       _float("quasi_window", quasi_window))
     dx, dy_, fx, fy, energy, angles, stiff, stable, labels, events = t
-    return [
-        _curve((dx[b], dy_[b], fx[b], fy[b], energy[b], angles[b], stiff[b], stable[b],
-                labels[b], events[b]), f)
-        for b in range(dx.shape[0])
-    ]
+    return Curves(
+        dx=dx, dy=dy_, fx=fx, fy=fy, axial_load=-np.asarray(fx), energy=energy, angles=angles,
+        stiffness=stiff, stable=stable, labels=labels,
+        events=tuple(tuple(_event(e) for e in ev) for ev in events), follow=f,
+    )

@@ -11,7 +11,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-__all__ = ["Mode", "BucklingAnalysis", "Equilibrium", "Event", "Curve"]
+__all__ = ["Mode", "BucklingAnalysis", "Equilibrium", "Event", "Curve", "Curves"]
 
 
 def _frozen(a: object, dtype: type = float) -> np.ndarray:
@@ -230,3 +230,51 @@ class Curve:
             f"axial_load {np.nanmin(self.axial_load):.4g}..{np.nanmax(self.axial_load):.4g}, "
             f"events: {ev})"
         )
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class Curves:
+    """Force-deflection curves of ``B`` chains on one sweep: ``(B, m)`` arrays (``angles`` is
+    ``(B, m, n)``), per-chain ``labels`` and ``events``. ``curves[b]`` is chain ``b``'s
+    :class:`Curve`; iterating yields them in order."""
+
+    dx: np.ndarray
+    dy: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
+    axial_load: np.ndarray
+    energy: np.ndarray
+    angles: np.ndarray
+    stiffness: np.ndarray
+    stable: np.ndarray
+    labels: Tuple[Tuple[str, ...], ...]
+    events: Tuple[Tuple[Event, ...], ...]
+    follow: str
+
+    def __post_init__(self) -> None:
+        for name in ("dx", "dy", "fx", "fy", "axial_load", "energy", "angles", "stiffness"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        object.__setattr__(self, "stable", _frozen(self.stable, dtype=bool))
+        object.__setattr__(self, "labels", tuple(tuple(lb) for lb in self.labels))
+        object.__setattr__(self, "events", tuple(tuple(ev) for ev in self.events))
+
+    def __len__(self) -> int:
+        return int(self.fx.shape[0])
+
+    def __getitem__(self, b: int) -> Curve:
+        if not -len(self) <= b < len(self):
+            raise IndexError(f"curve index {b} out of range for {len(self)} curves")
+        return Curve(
+            dx=self.dx[b], dy=self.dy[b], fx=self.fx[b], fy=self.fy[b],
+            axial_load=self.axial_load[b], energy=self.energy[b], angles=self.angles[b],
+            stiffness=self.stiffness[b], stable=self.stable[b], labels=self.labels[b],
+            events=self.events[b], follow=self.follow,
+        )
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return (self[b] for b in range(len(self)))
+
+    def __repr__(self) -> str:
+        m = self.fx.shape[1] if self.fx.ndim == 2 else 0
+        n_ev = sum(len(e) for e in self.events)
+        return f"Curves(follow={self.follow!r}, {len(self)} chains x {m} points, {n_ev} events)"

@@ -415,6 +415,19 @@ def _reduced(P: np.ndarray, T: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return S, C
 
 
+def _rayleigh_loads(L: np.ndarray, k: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Rayleigh quotients ``sum k q^2 / sum L theta^2`` of the shapes ``Y`` (B, n-1, r) in node
+    displacements, with ``theta`` and ``q`` taken as differences of ``y`` (no matrix product):
+    accurate to the square of the shapes' error, where the eigenvalues of ``eigh`` are only
+    accurate to ``eps * cond``."""
+    B, m, r = Y.shape
+    y = np.zeros((B, m + 2, r))
+    y[:, 1:-1, :] = Y
+    theta = np.diff(y, axis=1) / L[:, :, None]
+    q = np.concatenate([theta[:, :1, :], np.diff(theta, axis=1)], axis=1)
+    return np.sum(k[:, :, None] * q * q, axis=1) / np.sum(L[:, :, None] * theta * theta, axis=1)
+
+
 def _clip_loads(w: np.ndarray) -> np.ndarray:
     """Set loads of roundoff size (and tiny negatives) to exactly 0 (mechanisms)."""
     w = np.array(w, dtype=float, copy=True)
@@ -503,8 +516,8 @@ def _modes_dense(c: _Chain) -> List[Tuple[float, np.ndarray, float]]:
     P, T, _, Dq = _pencils(c.L[None, :], c.k[None, :])
     S, C = _reduced(P, T)
     w, Vs = np.linalg.eigh(S[0])
-    w = _clip_loads(w[None, :])[0]
     Y = np.linalg.solve(C[0].T, Vs)  # y = C^-T z
+    w = np.where(_clip_loads(w[None, :])[0] > 0, _rayleigh_loads(c.L[None], c.k[None], Y[None])[0], 0.0)
     S0 = _revcumsum(c.L)
     idx = np.arange(c.n)
     S1 = -S0[np.maximum.outer(idx, idx)]
@@ -609,7 +622,8 @@ def critical_forces(lengths: object, stiffness: object, threads: Optional[int] =
     """Critical forces of a batch of straight chains, vectorised over rows.
 
     Builds the ``(B, n-1, n-1)`` pencils and uses stacked ``numpy.linalg`` calls (Cholesky,
-    triangular-by-solve reduction, ``eigvalsh``).
+    triangular-by-solve reduction, ``eigh``) and refines the lowest load by the Rayleigh
+    quotient of its shape.
 
     Parameters
     ----------
@@ -651,9 +665,12 @@ def critical_forces(lengths: object, stiffness: object, threads: Optional[int] =
             raise ValueError(f"row {r}: {_row_problem(L[r], k[r])}")
     if np.any(good):
         P, T, _, _ = _pencils(L[good], k[good])
-        S, _ = _reduced(P, T)
-        w = _clip_loads(np.linalg.eigvalsh(S))
-        out[good] = w[:, 0]
+        S, C = _reduced(P, T)
+        w, V = np.linalg.eigh(S)
+        # lowest shape y = C^-T z, then its Rayleigh quotient (accurate where eigvalsh is not)
+        y = np.linalg.solve(np.swapaxes(C, 1, 2), V[:, :, :1])
+        w0 = _clip_loads(w)[:, 0]
+        out[good] = np.where(w0 > 0, _rayleigh_loads(L[good], k[good], y)[:, 0], 0.0)
     return out
 
 
