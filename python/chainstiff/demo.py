@@ -84,14 +84,35 @@ def _multi(plot: Any, curves: List[Tuple[Any, str]], title: str, y: str = "axial
     return fig
 
 
+def _later_shape(c: Any, e: Any) -> str:
+    """Where the branch taken at event ``e`` changes its shape letters (e.g. Z -> U), if it does."""
+    letters = e.label_after.rstrip("+-")
+    for i in range(e.index, len(c)):
+        if c.labels[i].rstrip("+-") != letters:
+            return f", shape {c.labels[i]} from dx={c.dx[i]:.4f}"
+    return ""
+
+
 def _events(c: Any) -> str:
     if not c.events:
         return "no event"
     return "; ".join(
         f"{e.kind} at dx={e.dx:.4f}, load {e.axial_load:.4f}, stiffness {e.stiffness_before:.3g} -> "
-        f"{e.stiffness_after:.3g}" + (f" ({e.label_before} -> {e.label_after})" if e.label_before else "")
+        f"{e.stiffness_after:.3g}" + (f" ({e.label_before} -> {e.label_after}" if e.label_before else "")
+        + ((_later_shape(c, e) if e.kind in ("buckling", "snap") else "") + ")" if e.label_before else "")
         for e in c.events
     )
+
+
+def _fx_fy(plot: Any, c: Any, title: str) -> Any:
+    """The paper's Figs. 12 and 14: axial load and transverse force against the deflection."""
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+    plot.curve(c, ax=a1, label="axial load -fx")
+    plot.curve(c, ax=a2, y="fy", label="fy")
+    fig.suptitle(title)
+    return fig
 
 
 def run(out: str = "chainstiff-demo", plots: bool = True) -> int:
@@ -132,6 +153,8 @@ def run(out: str = "chainstiff-demo", plots: bool = True) -> int:
               f"   paper {signs} {label:<3} {stab:<9} {'ok' if ok else 'DIFFERS'}")
         check(f"  energy factor ({m.label})", m.energy_factor, mu)
         check(f"  axial force ({m.label})", m.load, load)
+        if m.label == "Z":
+            print("    (the paper's 3.5199 is -1/lambda_3 of its rounded -0.2841; exactly 3.5203)")
     check("critical force F_x^0 (eq. 36)", a.critical_force, 0.9240)
 
     # --- Closed forms ---------------------------------------------------------------------------
@@ -212,7 +235,7 @@ def run(out: str = "chainstiff-demo", plots: bool = True) -> int:
         figs.save(f"fig{figno.split('-')[0]}-energy-{name}.png",
                   lambda p, ch=ch, eq=eq: p.energy_map(ch, 0.4, equilibria=eq)[0])
         figs.save(f"fig{figno.split('-')[1]}-curve-{name}.png",
-                  lambda p, c=c, name=name: _multi(p, [(c, f"{name}-shape fx")], f"{name}-shape"))
+                  lambda p, c=c, name=name: _fx_fy(p, c, f"initial {name}-shape (Table 1), dy = 0"))
     mismatches += bool(out4["U"][1].events)
     mismatches += not any(e.kind == "quasi-buckling" for e in out4["Z"][1].events)
 
