@@ -8,9 +8,8 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-
 import chainstiff as cs
+import numpy as np
 
 try:
     from chainstiff import reference as ref

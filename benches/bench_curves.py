@@ -7,9 +7,8 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 import chainstiff as cs
+import numpy as np
 from chainstiff import reference as ref
 
 TABLE1_Z = (-0.2417, 0.6821, -0.7958, 0.5170)

@@ -2,11 +2,11 @@
 
 import math
 
+import chainstiff as cs
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
-import chainstiff as cs
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 @st.composite

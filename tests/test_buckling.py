@@ -3,16 +3,12 @@ batch vs single calls, bad input."""
 
 import math
 
+import chainstiff as cs
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
-import chainstiff as cs
-
-try:
-    from chainstiff import reference as ref
-except ImportError:  # the reference lands separately
-    ref = None
+from chainstiff import reference as ref
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 METHODS = ["paper", "dense", "banded", "auto"]
 

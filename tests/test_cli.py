@@ -7,10 +7,9 @@ import json
 import subprocess
 import sys
 
+import chainstiff as cs
 import numpy as np
 import pytest
-
-import chainstiff as cs
 from chainstiff.cli import main
 
 

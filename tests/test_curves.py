@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import math
 
+import chainstiff as cs
 import numpy as np
 import pytest
+from _helpers import phi_on_axis, reduced_hessian_eigs
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import chainstiff as cs
-from _helpers import phi_on_axis, reduced_hessian_eigs
 
 TABLE1_U = (-0.3179, 0.0558, 0.3804, 0.3524)
 TABLE1_Z = (-0.2417, 0.6821, -0.7958, 0.5170)

@@ -7,9 +7,8 @@ import inspect
 import re
 from pathlib import Path
 
-import pytest
-
 import chainstiff as cs
+import pytest
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import math
 
+import chainstiff as cs
 import numpy as np
 import pytest
+from _helpers import reduced_hessian_eigs, tip
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import chainstiff as cs
-from _helpers import reduced_hessian_eigs, tip
 
 
 def test_three_link_straight_four_branches():
@@ -107,9 +106,9 @@ def test_force_control_large_force_still_converges_or_raises_typed():
     (lambda c: cs.equilibria(c, float("nan")), "dx"),
     (lambda c: cs.equilibria(c, 0.1, dy=float("inf")), "dy"),
     (lambda c: cs.equilibria(c, 0.1, grid=2), "grid"),
-    (lambda c: cs.equilibria(c, 0.1, grid=2.5), "grid"),
+    (lambda c: cs.equilibria(c, 0.1, grid=2.5), "grid"),  # type: ignore[arg-type]
     (lambda c: cs.equilibria(c, 0.1, span=-1.0), "span"),
-    (lambda c: cs.equilibria(c, "a"), "dx"),
+    (lambda c: cs.equilibria(c, "a"), "dx"),  # type: ignore[arg-type]
     (lambda c: cs.equilibrium_under_force(c, float("nan"), 0.0), "fx"),
     (lambda c: cs.equilibrium_under_force(c, 0.0, 0.0, start=[1.0]), "start"),
     (lambda c: cs.equilibrium_under_force(c, 0.0, 0.0, start=[0, float("nan"), 0]), "start"),

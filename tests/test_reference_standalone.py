@@ -402,7 +402,7 @@ def test_curve_stiffness_is_the_kkt_sensitivity():
 def test_global_curve_three_link_straight():
     c = R.force_deflection(chain([1] * 3, [0, 1, 1]), np.linspace(0.0, 0.3, 7), follow="global")
     assert c.events[0].kind == "bifurcation" and c.events[0].axial_load == pytest.approx(1.0)
-    assert all(l.startswith("U") for l in c.labels[1:])
+    assert all(lab.startswith("U") for lab in c.labels[1:])
     with pytest.raises(ValueError):
         R.force_deflection(chain([1] * 3, [0, 1, 1]), [0.0, 0.1], follow="all")
 
@@ -418,7 +418,7 @@ def test_four_link_straight_stable_curve():
 def test_table1_u_shape_has_no_events():
     c = R.force_deflection(chain([1] * 4, [1] * 4, TABLE1_U), np.linspace(0.0, 1.2, 241))
     assert c.events == ()
-    assert all(l.startswith("U") for l in c.labels)
+    assert all(lab.startswith("U") for lab in c.labels)
     # load increases while the stiffness decreases continuously (Fig. 12)
     assert np.all(np.diff(c.axial_load) > 0) and np.all(np.diff(c.stiffness) < 0)
 

@@ -8,12 +8,12 @@ pure-NumPy twin of the same functions.
 
 from __future__ import annotations
 
-from ._core import Chain, ConvergenceError, InvalidInputError, UnreachableError
-from ._results import BucklingAnalysis, Curve, Curves, Equilibrium, Event, Mode
 from ._buckling import *  # noqa: F401,F403
 from ._buckling import __all__ as _buckling_all
+from ._core import Chain, ConvergenceError, InvalidInputError, UnreachableError
 from ._equilibrium import *  # noqa: F401,F403
 from ._equilibrium import __all__ as _equilibrium_all
+from ._results import BucklingAnalysis, Curve, Curves, Equilibrium, Event, Mode
 
 __version__ = "0.1.0"
 
@@ -37,7 +37,7 @@ __all__ = [
     "Event",
     "Curve",
     "Curves",
-    "reference",
+    "reference",  # noqa: F405 (lazy, see __getattr__)
     *_buckling_all,
     *_equilibrium_all,
 ]

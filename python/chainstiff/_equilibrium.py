@@ -10,6 +10,7 @@ import math
 from typing import List, Optional, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from . import _core
 from ._results import Curve, Curves, Equilibrium, Event
@@ -194,7 +195,7 @@ def _curve(t: tuple, follow: str) -> Curve:
     )
 
 
-def force_deflection(chain: object, dx_values: Sequence[float], follow: str = "stable", *,
+def force_deflection(chain: object, dx_values: npt.ArrayLike, follow: str = "stable", *,
                      dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
                      quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> Curve:
     """Force-deflection curve of a displacement sweep ``dx_values`` at fixed ``dy``.
@@ -256,8 +257,9 @@ def force_deflection(chain: object, dx_values: Sequence[float], follow: str = "s
     return _curve(t, f)
 
 
-def force_deflection_curves(lengths: object, stiffness: object, initial_angles: object,
-                            dx_values: object, follow: str = "stable", *,
+def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
+                            initial_angles: Optional[npt.ArrayLike], dx_values: npt.ArrayLike,
+                            follow: str = "stable", *,
                             dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
                             quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> Curves:
     """Force-deflection curves of many chains on one sweep, in parallel (GIL released).
@@ -305,6 +307,6 @@ def force_deflection_curves(lengths: object, stiffness: object, initial_angles: 
     dx, dy_, fx, fy, energy, angles, stiff, stable, labels, events = t
     return Curves(
         dx=dx, dy=dy_, fx=fx, fy=fy, axial_load=-np.asarray(fx), energy=energy, angles=angles,
-        stiffness=stiff, stable=stable, labels=labels,
+        stiffness=stiff, stable=stable, labels=tuple(tuple(lb) for lb in labels),
         events=tuple(tuple(_event(e) for e in ev) for ev in events), follow=f,
     )

@@ -15,7 +15,7 @@ __all__ = ["Mode", "BucklingAnalysis", "Equilibrium", "Event", "Curve", "Curves"
 
 
 def _frozen(a: object, dtype: type = float) -> np.ndarray:
-    arr = np.array(a, dtype=dtype, copy=True)
+    arr: np.ndarray = np.array(a, dtype=dtype, copy=True)
     arr.setflags(write=False)
     return arr
 

@@ -7,6 +7,7 @@ and 16, and writes each figure as a PNG into an output folder.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -104,6 +105,10 @@ def _events(c: Any) -> str:
     )
 
 
+def _energy_fig(plot: Any, ch: Any, eqs: Any, dx: float) -> Any:
+    return plot.energy_map(ch, dx, equilibria=eqs)[0]
+
+
 def _fx_fy(plot: Any, c: Any, title: str) -> Any:
     """The paper's Figs. 12 and 14: axial load and transverse force against the deflection."""
     import matplotlib.pyplot as plt
@@ -135,8 +140,8 @@ def run(out: str = "chainstiff-demo", plots: bool = True) -> int:
     a = cs.buckling_modes(chain4, method="paper")
     print("Table 2 - eigenvalues of B^-1 A, uniform 4-link chain (L = k = 1, Algorithm 1)")
     assert a.eigenvalues is not None
-    for i, (lam, ref) in enumerate(zip(a.eigenvalues, TABLE2_EIGENVALUES), 1):
-        check(f"lambda_{i}", float(lam), ref)
+    for i, (lam, ref_lam) in enumerate(zip(a.eigenvalues, TABLE2_EIGENVALUES), 1):
+        check(f"lambda_{i}", float(lam), ref_lam)
     print("  eigenvectors (q1..q4, -fy as in the paper's eq. 29), up to sign:")
     for m, ref in zip(a.modes, TABLE2_VECTORS):
         v = np.append(m.angles, -m.transverse_reaction)
@@ -180,8 +185,8 @@ def run(out: str = "chainstiff-demo", plots: bool = True) -> int:
         c = cs.force_deflection(ch, np.linspace(0.0, dmax, 121))
         # closed form eq. 1 at the last point
         q = float(c.angles[-1][0] - alpha)
-        ref = 2 * q / math.sin(alpha + q) if abs(alpha + q) > 1e-12 else 2.0
-        check(f"Fig. {fig}: alpha={alpha:.4f} load at dx={c.dx[-1]:.3f} vs eq. 1", float(c.axial_load[-1]), ref)
+        eq1 = 2 * q / math.sin(alpha + q) if abs(alpha + q) > 1e-12 else 2.0
+        check(f"Fig. {fig}: alpha={alpha:.4f} load at dx={c.dx[-1]:.3f} vs eq. 1", float(c.axial_load[-1]), eq1)
         print(f"    events: {_events(c)}")
         curves2.append((c, f"alpha = {alpha:.3f}"))
     figs.save("fig02-03-two-link.png", lambda p: _multi(p, curves2, "two-link chain (Figs. 2-3)"))
@@ -232,10 +237,10 @@ def run(out: str = "chainstiff-demo", plots: bool = True) -> int:
         print(f"  {name}-shape: equilibria at dx = 0.4: {kinds}")
         print(f"    stable curve: {_events(c)}")
         out4[name] = (ch, c, eq)
-        figs.save(f"fig{figno.split('-')[0]}-energy-{name}.png",
-                  lambda p, ch=ch, eq=eq: p.energy_map(ch, 0.4, equilibria=eq)[0])
-        figs.save(f"fig{figno.split('-')[1]}-curve-{name}.png",
-                  lambda p, c=c, name=name: _fx_fy(p, c, f"initial {name}-shape (Table 1), dy = 0"))
+        fig_energy, fig_curve = figno.split("-")
+        figs.save(f"fig{fig_energy}-energy-{name}.png", functools.partial(_energy_fig, ch=ch, eqs=eq, dx=0.4))
+        figs.save(f"fig{fig_curve}-curve-{name}.png",
+                  functools.partial(_fx_fy, c=c, title=f"initial {name}-shape (Table 1), dy = 0"))
     mismatches += bool(out4["U"][1].events)
     mismatches += not any(e.kind == "quasi-buckling" for e in out4["Z"][1].events)
 

@@ -874,7 +874,8 @@ def _merge(c: _Chain, found: List[Tuple[np.ndarray, np.ndarray]]) -> List[Tuple[
     return out
 
 
-def _solve_equilibria(c: _Chain, target: np.ndarray, grid: Optional[int], span: float) -> List[Tuple[np.ndarray, np.ndarray]]:
+def _solve_equilibria(c: _Chain, target: np.ndarray, grid: Optional[int],
+                      span: float) -> List[Tuple[np.ndarray, np.ndarray]]:
     n = c.n
     if n > 6:
         raise ValueError(
