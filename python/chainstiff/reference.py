@@ -45,7 +45,7 @@ __all__ = [
 #: relative threshold below which a shape entry counts as zero (signs, half-waves)
 _ZERO_REL = 1e-8
 #: relative size under which a buckling load is reported as exactly 0 (mechanism)
-_MECH_REL = 1e-10
+_MECH_REL = 1e-12
 #: grid resolution of :func:`equilibria` by chain size
 _DEFAULT_GRID = {3: 361, 4: 121, 5: 41, 6: 21}
 

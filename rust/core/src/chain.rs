@@ -14,6 +14,15 @@ pub struct Chain {
     initial_angles: Vec<f64>,
 }
 
+/// Smallest and largest magnitude accepted for a length or a non-zero stiffness. Within
+/// `[1e-100, 1e100]` every product the solvers form stays a normal float; a chain outside it
+/// should be given in other units.
+pub const MAGNITUDE_RANGE: (f64, f64) = (1e-100, 1e100);
+
+fn out_of_range(v: f64) -> bool {
+    v < MAGNITUDE_RANGE.0 || v > MAGNITUDE_RANGE.1
+}
+
 /// Checks lengths and stiffnesses of a chain without building it (used by batch paths
 /// that must not allocate per row).
 pub fn validate(lengths: &[f64], stiffness: &[f64]) -> Result<()> {
@@ -50,6 +59,13 @@ pub fn validate(lengths: &[f64], stiffness: &[f64]) -> Result<()> {
                 format!("must be > 0, got {l}"),
             ));
         }
+        if out_of_range(l) {
+            return Err(Error::invalid(
+                "lengths",
+                Some(i),
+                format!("must be between 1e-100 and 1e100 (change units), got {l:e}"),
+            ));
+        }
     }
     let mut active = 0usize;
     for (i, &k) in stiffness.iter().enumerate() {
@@ -68,6 +84,13 @@ pub fn validate(lengths: &[f64], stiffness: &[f64]) -> Result<()> {
             ));
         }
         if k > 0.0 {
+            if out_of_range(k) {
+                return Err(Error::invalid(
+                    "stiffness",
+                    Some(i),
+                    format!("must be 0 or between 1e-100 and 1e100 (change units), got {k:e}"),
+                ));
+            }
             active += 1;
         }
     }
@@ -212,6 +235,14 @@ mod tests {
             .starts_with("stiffness must have the same size"));
         let e = Chain::new(vec![1.0, 1.0], vec![0.0, 0.0], None).unwrap_err();
         assert!(e.to_string().contains("every joint passive"));
+        let e = Chain::new(vec![1.0, 5e-324], vec![1.0, 1.0], None).unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("lengths[1] must be between 1e-100 and 1e100"));
+        let e = Chain::new(vec![1.0, 1.0], vec![0.0, 1e101], None).unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("stiffness[1] must be 0 or between"));
         let e = Chain::new(vec![1.0, 1.0], vec![1.0, 1.0], Some(vec![0.0])).unwrap_err();
         assert!(e
             .to_string()

@@ -115,7 +115,10 @@ pub fn critical_forces(
                     Ok(v) => *slot = v,
                     Err(e) => {
                         *slot = f64::NAN;
-                        if on_invalid == OnInvalid::Raise {
+                        // `on_invalid` is about bad input; a solver failure on a valid row is
+                        // always reported, never turned into a silent NaN.
+                        let invalid_input = matches!(e, Error::InvalidInput { .. });
+                        if on_invalid == OnInvalid::Raise || !invalid_input {
                             if let Ok(mut g) = first_err.lock() {
                                 let earlier = match g.as_ref() {
                                     Some((r0, _)) => row < *r0,
