@@ -1,66 +1,299 @@
-//! Banded solver: the lowest buckling loads of the pencil `P y = lambda T y` ([`super::pencil`])
-//! in O(n) time and memory per mode.
+//! Banded solver: the lowest buckling loads in O(n) time and memory per load, to high
+//! relative accuracy, with a Sturm-count certificate for each.
 //!
-//! # Method: Sturm-safeguarded shift-and-invert Rayleigh-quotient iteration
+//! # Method
 //!
-//! Every step factors `P - sigma T = L D L^T` (pentadiagonal, `L` unit lower with two
-//! sub-diagonals, no pivoting, O(n)) and uses that one factorisation twice:
+//! The loads are the squared singular values of a bidiagonal matrix `C` built from the chain
+//! (passive base), or the roots of a rank-one-updated (bordered) version of it (elastic base);
+//! see [`super::bidiagonal`]. One O(n) sweep over the Golub-Kahan form of `C` at a shift `s`
+//! gives, at once and without any division on the data path,
 //!
-//! 1. **Sturm count.** By Sylvester's law of inertia (T is SPD), the number of negative pivots
-//!    of `D` is the number of loads below `sigma`. Pivots smaller than `pivmin` in magnitude
-//!    are replaced by `-pivmin`, as LAPACK's `dstebz` guards its tridiagonal Sturm count, so a
-//!    singular shift neither divides by zero nor loses the count. The counts keep a bracket
-//!    `[lo, hi]` with `count(lo) <= j < count(hi)` around the wanted `j`-th load.
-//! 2. **Inverse iteration.** `x <- (P - sigma T)^-1 T x`, T-orthogonalised against the modes
-//!    already found (for `count > 1`), then the shift becomes the Rayleigh quotient of the new
-//!    `x` while it lies in the bracket (RQI, cubic convergence), the bracket's midpoint
-//!    otherwise (bisection, which cannot lose the wanted load).
+//! - the **Sturm count** `#loads < s` (pivot signs of `TGK - sqrt(s) I`, plus Haynsworth's
+//!   inertia correction `[1 + kappa g(s) <= 0]` for an elastic base), which keeps the
+//!   relative accuracy of the bidiagonal: every pivot is exact for entries perturbed by a few
+//!   ulps, so the count is right for all loads but those within ~`n eps` relatively of `s`;
+//! - the characteristic polynomial `F(s) ∝ det(P - s T)` and its first two derivatives.
 //!
-//! The first steps (shift 0: `P` itself, SPD unless the chain is a mechanism) are plain
-//! inverse iteration from a positive bump, which lands in the lowest mode's basin; RQI then
-//! converges in two or three factorisations. On convergence the result is **certified**: the
-//! Sturm count at `rho (1 - delta)` must be `<= j`, so no load was skipped (`delta` is
-//! `1e-9` plus the round-off level of the count, `~1e3 eps cond`). A failed certificate
-//! shrinks the bracket and the iteration goes on; after `MAX_ITER` factorisations the
-//! result is [`Error::NoConvergence`], never a number.
+//! Each load is found by **Laguerre's iteration** on `F` inside a Sturm bracket. `F` has only
+//! real roots (the loads), and for such polynomials Laguerre's step taken towards the side
+//! that holds the wanted root never passes it and converges cubically (Li and Zeng, *SIAM J.
+//! Matrix Anal. Appl.* 1994, used it for symmetric tridiagonals): from `s = 0` (count 0) the
+//! rightward step goes monotonically to the lowest load, typically in 3 to 6 sweeps; loads
+//! already found (and the zero loads of a mechanism) are deflated implicitly
+//! (`F'/F - sum 1/(s - r)`). Whenever the step would leave the bracket, or the count shows
+//! that the wanted load is not the neighbouring root, the step is a bisection of the bracket
+//! instead (geometric when it spans decades), so convergence never depends on the start.
+//! A converged value `v` is **certified** by counts at `v (1 -+ delta)` (`delta = 1e-13`, up
+//! to `1e-11` at `n = 10^6`, widened eightfold after a failed certificate): exactly the
+//! wanted number of loads lies below. After [`MAX_ITER`] sweeps for one load the answer is
+//! [`Error::NoConvergence`], never a number.
 //!
-//! Why this combination: RQI alone is fastest but may converge to a wrong mode; bisection on
-//! Sturm counts alone is safe but needs ~50 factorisations for full precision. Together:
-//! about five O(n) factorisations per mode, with a proof (the count) that it is the lowest.
+//! Why this and not the colleague's shift-invert iteration on the assembled pentadiagonal
+//! `P - sigma T`: that factorisation loses `eps * cond` (cond ~ `n^2 .. n^4`, worse with
+//! spread data), both in the shift and in the Sturm count; the bidiagonal form loses nothing
+//! but a few ulps per entry. Why Laguerre rather than bisection (~55 sweeps) or unshifted
+//! inverse iteration (rate `lambda_1/lambda_2`, unbounded for close loads): a handful of
+//! sweeps at every `n` and data spread, and the sweep computes the derivatives alongside the
+//! count at almost no extra cost (they run in parallel with the count's dependency chain).
 //!
-//! **Accuracy at large n.** With `L = l/n`, `k = EI n/l` the pencil's condition grows like
-//! `n^2`, so the shift seen by the factorisation is only accurate to `~eps n^2`. The load is
-//! therefore never taken from the shift: it is the Rayleigh quotient
-//! `sum k q^2 / sum L theta^2` computed from the differences of `y` directly, which is
-//! accurate to the square of the vector's error.
+//! Why hand-written: neither faer nor nalgebra has a banded, bidiagonal-bisection or
+//! symmetric-definite generalized eigensolver, and LAPACK's banded driver `dsbgvx` reduces
+//! the band to tridiagonal form first, O(n^2), which does not scale to `n = 10^6`.
 //!
-//! **Why hand-written.** Neither faer nor nalgebra has a banded (or any generalized
-//! symmetric-definite) eigensolver, and LAPACK's banded driver `dsbgvx` first reduces the
-//! band to tridiagonal form, O(n^2) work, which does not scale to `n = 10^6`.
+//! # Mode shapes
 //!
-//! Memory: five pencil diagonals, three factor vectors and three work vectors, `8 * 11 n`
-//! bytes (about 90 MB at `n = 10^6`), plus one vector per extra mode requested.
+//! The shape of each load (node displacements `y`, then `q = Dq y` and `fy`) is two steps of
+//! inverse iteration on the assembled pencil `P - lambda T` at the accurate load (T-orthogonal
+//! to the shapes already found; zero-load mechanism modes with a small negative shift). The
+//! shape is only as accurate as that factorisation (`~eps cond`); the reported load is always
+//! the certified one, and so is the energy factor: when the Rayleigh quotient of the computed
+//! shape (eq. 39) differs from the load by more than `1e-12` relatively it is replaced by the
+//! load.
+//!
+//! Memory: three coefficients per link (24 MB at `n = 10^6`) for the loads; the shapes add the
+//! pencil (eleven vectors) when requested. Results depend on the input only (deterministic).
 
-use super::pencil::{joint_angles, rayleigh_parts, Pencil};
+use super::bidiagonal::{Eval, Tgk};
+use super::pencil::{joint_angles, Pencil};
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::error::{Error, Result};
 
-/// Cap on factorisations per mode.
+/// Cap on sweeps per load.
 pub const MAX_ITER: usize = 200;
+
+/// Relative step below which Laguerre's iteration has converged.
+const TOL: f64 = 4.0 * f64::EPSILON;
 
 /// Reusable workspace of the banded solver (no allocation once sized).
 #[derive(Debug, Clone, Default)]
 pub struct Banded {
-    pen: Pencil,
-    d: Vec<f64>,
-    l1: Vec<f64>,
-    l2: Vec<f64>,
-    x: Vec<f64>,
-    w: Vec<f64>,
-    pmax: f64,
-    tmax: f64,
-    /// Found modes (T-normalised) and `T y` of each, for deflation.
-    found: Vec<(Vec<f64>, Vec<f64>)>,
+    tgk: Tgk,
+    /// Loads found so far (deflated in Laguerre's iteration).
+    found: Vec<f64>,
+}
+
+fn fail(n: usize, iterations: usize, what: &str) -> Error {
+    Error::NoConvergence {
+        method: "banded",
+        iterations,
+        residual: f64::NAN,
+        hint: format!("chain of {n} links: {what}"),
+    }
+}
+
+fn mid(lo: f64, hi: f64) -> f64 {
+    if lo <= 0.0 {
+        hi / 64.0
+    } else if hi > 8.0 * lo {
+        (lo * hi).sqrt()
+    } else {
+        0.5 * (lo + hi)
+    }
+}
+
+/// Laguerre's step from `x` towards the right (`right`) or left neighbouring root, with the
+/// roots `defl` and `zeros` roots at 0 deflated; `deg` roots remain.
+fn laguerre(ev: &Eval, x: f64, deg: usize, defl: &[f64], zeros: usize, right: bool) -> f64 {
+    let (mut g, mut h) = (ev.g, ev.h);
+    if !g.is_finite() {
+        return x; // F(x) == 0: x is a root
+    }
+    if zeros > 0 {
+        let z = zeros as f64;
+        g -= z / x;
+        h -= z / (x * x);
+    }
+    for &r in defl {
+        let d = 1.0 / (x - r);
+        g -= d;
+        h -= d * d;
+    }
+    if deg <= 1 {
+        return x - 1.0 / g;
+    }
+    let d = deg as f64;
+    let disc = ((d - 1.0) * (d * h - g * g)).max(0.0).sqrt();
+    let den = if right { g - disc } else { g + disc };
+    x - d / den
+}
+
+impl Banded {
+    /// An empty workspace.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn delta0(&self) -> f64 {
+        1e-13 * (self.tgk.m() as f64 / 1e4).sqrt().max(1.0)
+    }
+
+    fn count(&self, s: f64) -> Result<usize> {
+        self.tgk
+            .count(s)
+            .ok_or_else(|| fail(self.tgk.m() + 1, 0, "overflow in the Sturm sweep"))
+    }
+
+    /// The `j`-th load (0-based) given a bracket `count(lo) <= j < count(hi)`, starting at
+    /// `x0` in `[lo, hi]`. `zeros` loads at 0 and `self.found` are deflated. Returns the load
+    /// and the certified bracket.
+    fn root(
+        &self,
+        j: usize,
+        mut lo: f64,
+        mut hi: f64,
+        x0: f64,
+        zeros: usize,
+    ) -> Result<(f64, f64, f64)> {
+        let m = self.tgk.m();
+        let n = m + 1;
+        let deg = m.saturating_sub(zeros + self.found.len()).max(1);
+        let mut delta = self.delta0();
+        let mut x = if x0 > 0.0 || zeros == 0 {
+            x0
+        } else {
+            mid(lo, hi)
+        };
+        for it in 0..MAX_ITER {
+            if hi - lo <= 2.0 * delta * lo {
+                return Ok((0.5 * (lo + hi), lo, hi));
+            }
+            let ev = self
+                .tgk
+                .eval(x)
+                .ok_or_else(|| fail(n, it, "overflow in the Sturm sweep"))?;
+            if ev.count <= j {
+                lo = lo.max(x);
+            } else {
+                hi = hi.min(x);
+            }
+            let cand = if (ev.count == j || ev.count == j + 1) && (x > 0.0 || zeros == 0) {
+                laguerre(&ev, x, deg, &self.found, zeros, ev.count == j)
+            } else {
+                f64::NAN
+            };
+            if !(cand >= lo && cand <= hi) {
+                x = mid(lo, hi);
+                continue;
+            }
+            if (cand - x).abs() > TOL * cand {
+                x = cand;
+                continue;
+            }
+            // Converged: certify with counts at cand (1 -+ delta).
+            let (a, b) = (cand * (1.0 - delta), cand * (1.0 + delta));
+            let mut ok = true;
+            if lo < a {
+                if self.count(a)? <= j {
+                    lo = a;
+                } else {
+                    hi = hi.min(a);
+                    ok = false;
+                }
+            }
+            if ok && hi > b {
+                if self.count(b)? > j {
+                    hi = b;
+                } else {
+                    lo = lo.max(b);
+                    ok = false;
+                }
+            }
+            if ok {
+                return Ok((cand, lo, hi));
+            }
+            delta *= 8.0;
+            x = mid(lo, hi);
+        }
+        Err(fail(
+            n,
+            MAX_ITER,
+            &format!("Laguerre/bisection for load {j} (bracket [{lo:.6e}, {hi:.6e}])"),
+        ))
+    }
+
+    /// Critical force of the chain (validated input assumed), reusing this workspace.
+    pub fn critical_force(&mut self, lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
+        if passive_count(stiffness) >= 2 {
+            return Ok(0.0);
+        }
+        self.tgk.setup(lengths, stiffness);
+        self.found.clear();
+        let hi = self.tgk.upper;
+        self.root(0, 0.0, hi, 0.0, 0).map(|r| r.0)
+    }
+
+    /// The lowest `count` loads, ascending (zero for the mechanism modes of a mechanism).
+    pub fn loads(&mut self, lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Vec<f64>> {
+        self.tgk.setup(lengths, stiffness);
+        self.found.clear();
+        let m = self.tgk.m();
+        let count = count.min(m);
+        let zeros = passive_count(stiffness).saturating_sub(1).min(m);
+        let mut out = vec![0.0; count.min(zeros)];
+        let (mut lo, mut hi_prev) = (0.0, 0.0);
+        let upper = self.tgk.upper;
+        for j in zeros..count {
+            if j > zeros && self.count(hi_prev)? > j {
+                // within the previous certified bracket
+                let v = *out.last().unwrap_or(&0.0);
+                out.push(v);
+                self.found.push(v);
+                continue;
+            }
+            let x0 = match self.found.last() {
+                Some(&v) => (v * (1.0 + 1e-3)).min(upper).max(lo),
+                None => 0.0,
+            };
+            let (v, _, hi) = self.root(j, lo, upper, x0, zeros)?;
+            out.push(v);
+            self.found.push(v);
+            lo = hi;
+            hi_prev = hi;
+        }
+        Ok(out)
+    }
+}
+
+/// Critical force by the banded solver (validated input assumed). O(n).
+pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
+    Banded::new().critical_force(lengths, stiffness)
+}
+
+/// The lowest `count` modes as a [`BucklingAnalysis`]: certified loads, shapes by inverse
+/// iteration (see the module notes).
+pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<BucklingAnalysis> {
+    let n = lengths.len();
+    let loads = Banded::new().loads(lengths, stiffness, count)?;
+    let mut sh = Shapes::default();
+    sh.setup(lengths, stiffness);
+    let kpos = stiffness
+        .iter()
+        .filter(|&&k| k > 0.0)
+        .fold(f64::INFINITY, |a, &k| a.min(k));
+    let total: f64 = lengths.iter().sum();
+    let tau = 1e-9 * kpos / total;
+    let mut q = vec![0.0; n];
+    let mut modes: Vec<Mode> = Vec::with_capacity(loads.len());
+    for (j, &load) in loads.iter().enumerate() {
+        if load == 0.0 {
+            sh.mechanism_mode(lengths, j, tau)?;
+        } else {
+            sh.shape(lengths, j, load)?;
+        }
+        joint_angles(lengths, &sh.x, &mut q);
+        let mut mode = make_mode(lengths, stiffness, q.clone(), None, load, j == 0);
+        if (mode.energy_factor - load).abs() > 1e-12 * load || !mode.energy_factor.is_finite() {
+            mode.energy_factor = load;
+        }
+        modes.push(mode);
+        sh.push_found();
+    }
+    Ok(BucklingAnalysis {
+        critical_force: loads.first().copied().unwrap_or(0.0),
+        modes,
+        eigenvalues: None,
+        method: Method::Banded,
+    })
 }
 
 /// Deterministic pseudo-random numbers in `[-1, 1]` (a 64-bit LCG), so that start vectors
@@ -72,12 +305,22 @@ fn lcg(state: &mut u64) -> f64 {
     ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
 }
 
-impl Banded {
-    /// An empty workspace.
-    pub fn new() -> Self {
-        Self::default()
-    }
+/// Inverse iteration on the assembled pencil, for the mode shapes only.
+#[derive(Debug, Clone, Default)]
+struct Shapes {
+    pen: Pencil,
+    d: Vec<f64>,
+    l1: Vec<f64>,
+    l2: Vec<f64>,
+    x: Vec<f64>,
+    w: Vec<f64>,
+    pmax: f64,
+    tmax: f64,
+    /// Found shapes (T-normalised) and `T y` of each, for deflation.
+    found: Vec<(Vec<f64>, Vec<f64>)>,
+}
 
+impl Shapes {
     fn setup(&mut self, lengths: &[f64], stiffness: &[f64]) {
         self.pen.assemble(lengths, stiffness);
         let m = self.pen.m();
@@ -94,6 +337,37 @@ impl Banded {
         self.pmax = self.pen.p0.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
         self.tmax = self.pen.t0.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
         self.found.clear();
+    }
+
+    /// Two (up to four, until the direction settles) inverse-iteration steps at the accurate
+    /// load.
+    fn shape(&mut self, lengths: &[f64], j: usize, load: f64) -> Result<()> {
+        self.start_vector(lengths, j);
+        if !Self::deflate_normalise(&mut self.x, &self.found) {
+            return Err(fail(self.pen.m() + 1, 0, "the start vector vanished"));
+        }
+        self.factor(load);
+        let mut prev = self.x.clone();
+        for it in 0..4 {
+            if !self.step() {
+                return Err(fail(self.pen.m() + 1, it, "the shape iteration vanished"));
+            }
+            let same = self
+                .x
+                .iter()
+                .zip(&prev)
+                .all(|(a, b)| (a - b).abs() <= 1e-10);
+            let flip = self
+                .x
+                .iter()
+                .zip(&prev)
+                .all(|(a, b)| (a + b).abs() <= 1e-10);
+            if it >= 1 && (same || flip) {
+                break;
+            }
+            prev.copy_from_slice(&self.x);
+        }
+        Ok(())
     }
 
     /// `L D L^T` of `P - sigma T`; returns the number of negative pivots (the Sturm count:
@@ -215,133 +489,18 @@ impl Banded {
         }
     }
 
-    /// The `j`-th load (0-based) and its vector (left in `self.x`). `lo0` is a lower bound
-    /// with `count(lo0) <= j`; `sigma0` is the first shift (its count is not trusted).
-    fn eig(
-        &mut self,
-        lengths: &[f64],
-        stiffness: &[f64],
-        j: usize,
-        lo0: f64,
-        sigma0: f64,
-    ) -> Result<f64> {
-        self.start_vector(lengths, j);
-        if !Self::deflate_normalise(&mut self.x, &self.found) {
-            return Err(self.fail(0, "the start vector vanished"));
-        }
-        let (mut lo, mut hi) = (lo0, f64::INFINITY);
-        let mut sigma = sigma0;
-        let (mut rho_prev, mut change_prev) = (f64::NAN, f64::INFINITY);
-        let mut first = true;
-        let mut rho = f64::NAN;
-        for it in 0..MAX_ITER {
-            let c = self.factor(sigma);
-            if !first {
-                if c <= j {
-                    lo = lo.max(sigma);
-                } else {
-                    hi = hi.min(sigma);
-                }
-            }
-            let steps = if first { 2 } else { 1 };
-            first = false;
-            for _ in 0..steps {
-                if !self.step() {
-                    return Err(self.fail(it, "the iteration vector vanished or overflowed"));
-                }
-            }
-            let (num, den) = rayleigh_parts(lengths, stiffness, &self.x);
-            rho = num / den;
-            if !rho.is_finite() {
-                return Err(self.fail(it, "non-finite Rayleigh quotient"));
-            }
-            let change = (rho - rho_prev).abs();
-            let scale = rho.abs().max(f64::MIN_POSITIVE);
-            let converged = change <= 1e-14 * scale
-                || (change <= 1e-9 * scale && change >= 0.5 * change_prev)
-                || rho <= 0.0;
-            if converged {
-                // Certificate: no load below rho (1 - delta) beyond the j already found.
-                let sumsq: f64 = self.x.iter().map(|v| v * v).sum();
-                let cond = if num > 0.0 {
-                    self.pmax * sumsq / num
-                } else {
-                    f64::INFINITY
-                };
-                let delta = 1e-9 + 1e3 * f64::EPSILON * cond;
-                if delta > 0.25 {
-                    // The Sturm counts of the assembled pencil are round-off at this
-                    // conditioning: refuse rather than return an uncertified number.
-                    return Err(self.fail(
-                        it,
-                        &format!("pencil too ill-conditioned to certify (cond ~ {cond:.1e})"),
-                    ));
-                }
-                let s = rho * (1.0 - delta);
-                if s <= lo || rho <= 0.0 {
-                    return Ok(rho.max(0.0));
-                }
-                if self.factor(s) <= j {
-                    return Ok(rho);
-                }
-                // Converged to a higher load: keep searching below s.
-                hi = hi.min(s);
-                rho_prev = f64::NAN;
-                change_prev = f64::INFINITY;
-                sigma = Self::mid(lo, hi);
-                continue;
-            }
-            change_prev = if rho_prev.is_finite() {
-                change
-            } else {
-                f64::INFINITY
-            };
-            rho_prev = rho;
-            sigma = if rho > lo && rho < hi {
-                rho
-            } else if hi.is_finite() {
-                Self::mid(lo, hi)
-            } else {
-                2.0 * rho.max(lo)
-            };
-        }
-        Err(self.fail(MAX_ITER, &format!("last Rayleigh quotient {rho:.6e}")))
-    }
-
-    fn mid(lo: f64, hi: f64) -> f64 {
-        if lo <= 0.0 {
-            0.25 * hi
-        } else if hi > 4.0 * lo {
-            (lo * hi).sqrt()
-        } else {
-            0.5 * (lo + hi)
-        }
-    }
-
-    fn fail(&self, iterations: usize, what: &str) -> Error {
-        Error::NoConvergence {
-            method: "banded",
-            iterations,
-            residual: f64::NAN,
-            hint: format!(
-                "shift-invert Rayleigh iteration on a chain of {} links: {what}",
-                self.pen.m() + 1
-            ),
-        }
-    }
-
     /// Zero-load mechanism modes: inverse iteration with a small negative shift (P + tau T is
     /// SPD), deflated against the modes found so far.
     fn mechanism_mode(&mut self, lengths: &[f64], j: usize, tau: f64) -> Result<()> {
         self.start_vector(lengths, j + 1);
         if !Self::deflate_normalise(&mut self.x, &self.found) {
-            return Err(self.fail(0, "the start vector vanished"));
+            return Err(fail(self.pen.m() + 1, 0, "the start vector vanished"));
         }
         self.factor(-tau);
         let mut prev = self.x.clone();
         for it in 0..MAX_ITER {
             if !self.step() {
-                return Err(self.fail(it, "the mechanism vector vanished"));
+                return Err(fail(self.pen.m() + 1, it, "the mechanism vector vanished"));
             }
             let diff = self
                 .x
@@ -353,7 +512,11 @@ impl Banded {
             }
             prev.copy_from_slice(&self.x);
         }
-        Err(self.fail(MAX_ITER, "the mechanism mode did not settle"))
+        Err(fail(
+            self.pen.m() + 1,
+            MAX_ITER,
+            "the mechanism mode did not settle",
+        ))
     }
 
     /// Records `self.x` as a found mode (T-normalised).
@@ -371,82 +534,4 @@ impl Banded {
         ty.iter_mut().for_each(|v| *v /= nrm);
         self.found.push((y, ty));
     }
-
-    /// Critical force of the chain (validated input assumed), reusing this workspace.
-    pub fn critical_force(&mut self, lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
-        if passive_count(stiffness) >= 2 {
-            return Ok(0.0);
-        }
-        self.setup(lengths, stiffness);
-        self.eig(lengths, stiffness, 0, 0.0, 0.0)
-    }
-
-    /// The lowest `count` modes.
-    pub fn modes(
-        &mut self,
-        lengths: &[f64],
-        stiffness: &[f64],
-        count: usize,
-    ) -> Result<Vec<(f64, Vec<f64>)>> {
-        self.setup(lengths, stiffness);
-        let m = self.pen.m();
-        let count = count.min(m);
-        let zeros = passive_count(stiffness).saturating_sub(1);
-        let kpos = stiffness
-            .iter()
-            .filter(|&&k| k > 0.0)
-            .fold(f64::INFINITY, |a, &k| a.min(k));
-        let total: f64 = lengths.iter().sum();
-        let tau = 1e-9 * kpos / total;
-        let mut out = Vec::with_capacity(count);
-        for j in 0..count {
-            let load = if j < zeros {
-                self.mechanism_mode(lengths, j, tau)?;
-                0.0
-            } else if j == 0 {
-                self.eig(lengths, stiffness, 0, 0.0, 0.0)?
-            } else {
-                let prev: f64 = out.last().map(|(l, _): &(f64, Vec<f64>)| *l).unwrap_or(0.0);
-                let (lo, s0) = if prev > 0.0 {
-                    (prev * (1.0 - 1e-9), prev * 0.99)
-                } else {
-                    (0.0, -tau)
-                };
-                self.eig(lengths, stiffness, j, lo, s0)?
-            };
-            out.push((load, self.x.clone()));
-            self.push_found();
-        }
-        Ok(out)
-    }
-}
-
-/// Critical force by the banded solver (validated input assumed). O(n).
-pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
-    Banded::new().critical_force(lengths, stiffness)
-}
-
-/// The lowest `count` modes as a [`BucklingAnalysis`].
-pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<BucklingAnalysis> {
-    let n = lengths.len();
-    let mut ws = Banded::new();
-    let found = ws.modes(lengths, stiffness, count)?;
-    let mut order: Vec<usize> = (0..found.len()).collect();
-    order.sort_by(|&a, &b| found[a].0.total_cmp(&found[b].0));
-    let mut q = vec![0.0; n];
-    let modes: Vec<Mode> = order
-        .iter()
-        .enumerate()
-        .map(|(rank, &i)| {
-            let (load, ref y) = found[i];
-            joint_angles(lengths, y, &mut q);
-            make_mode(lengths, stiffness, q.clone(), None, load, rank == 0)
-        })
-        .collect();
-    Ok(BucklingAnalysis {
-        critical_force: modes.first().map(|m| m.load).unwrap_or(0.0),
-        modes,
-        eigenvalues: None,
-        method: Method::Banded,
-    })
 }

@@ -15,6 +15,7 @@
 
 pub mod banded;
 pub mod batch;
+pub mod bidiagonal;
 pub mod dense;
 pub mod paper;
 pub mod pencil;
