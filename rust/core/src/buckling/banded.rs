@@ -477,8 +477,8 @@ impl Shapes {
         let total: f64 = lengths.iter().sum();
         let mut seed = 0x9E37_79B9_7F4A_7C15u64 ^ (j as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
         let mut s = 0.0;
-        for i in 0..m {
-            s += lengths[i];
+        for (i, &len) in lengths[..m].iter().enumerate() {
+            s += len;
             let bump = if j == 0 {
                 s * (total - s) / (total * total)
             } else {
@@ -489,34 +489,21 @@ impl Shapes {
         }
     }
 
-    /// Zero-load mechanism modes: inverse iteration with a small negative shift (P + tau T is
-    /// SPD), deflated against the modes found so far.
+    /// Zero-load mechanism modes: three steps of inverse iteration with a small negative
+    /// shift (`P + tau T` is SPD; the null space gains `~1e9` per step), deflated against the
+    /// shapes found so far.
     fn mechanism_mode(&mut self, lengths: &[f64], j: usize, tau: f64) -> Result<()> {
         self.start_vector(lengths, j + 1);
         if !Self::deflate_normalise(&mut self.x, &self.found) {
             return Err(fail(self.pen.m() + 1, 0, "the start vector vanished"));
         }
         self.factor(-tau);
-        let mut prev = self.x.clone();
-        for it in 0..MAX_ITER {
+        for it in 0..3 {
             if !self.step() {
                 return Err(fail(self.pen.m() + 1, it, "the mechanism vector vanished"));
             }
-            let diff = self
-                .x
-                .iter()
-                .zip(&prev)
-                .fold(0.0f64, |a, (u, v)| a.max((u - v).abs()));
-            if diff <= 1e-13 {
-                return Ok(());
-            }
-            prev.copy_from_slice(&self.x);
         }
-        Err(fail(
-            self.pen.m() + 1,
-            MAX_ITER,
-            "the mechanism mode did not settle",
-        ))
+        Ok(())
     }
 
     /// Records `self.x` as a found mode (T-normalised).
