@@ -1,7 +1,9 @@
-"""The banded (O(n) per mode) solver against the dense one, mechanisms, Euler's limit."""
+"""The banded solver (bidiagonal Sturm counts + Laguerre, O(n) per load) against an mpmath
+reference at 50 digits, closed forms, the dense solver where that is accurate, and Euler."""
 
 import math
 
+import mpmath as mp
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -9,62 +11,116 @@ from hypothesis import given, settings, strategies as st
 import chainstiff as cs
 
 
+def mp_loads(L, k, count):
+    """The lowest `count` loads of P y = lambda T y at 50 digits (eigsy of L^-1 P L^-T)."""
+    with mp.workdps(50):
+        n, m = len(L), len(L) - 1
+        L = [mp.mpf(float(x)) for x in L]
+        k = [mp.mpf(float(x)) for x in k]
+        th = mp.zeros(n, m)
+        for j in range(n):
+            if j < m:
+                th[j, j] = 1 / L[j]
+            if j >= 1:
+                th[j, j - 1] = -1 / L[j]
+        q = th.copy()
+        for i in range(1, n):
+            for c in range(m):
+                q[i, c] = th[i, c] - th[i - 1, c]
+        P = q.T * mp.diag(k) * q
+        T = th.T * mp.diag(L) * th
+        Li = mp.inverse(mp.cholesky(T))
+        S = Li * P * Li.T
+        S = (S + S.T) / 2
+        ev = sorted(mp.eigsy(S, eigvals_only=True))
+        return [max(float(e), 0.0) for e in ev[:count]]
+
+
+KINDS = ("random", "uniform", "near-mechanism", "mechanism", "passive-interior")
+
+
 @st.composite
-def chains(draw, max_n=500, decades=3.0, kinds=("random", "uniform", "near-mechanism")):
+def chains(draw, max_n=60, decades=6.0, kinds=KINDS):
     n = draw(st.integers(2, max_n))
     kind = draw(st.sampled_from(kinds))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    h = decades / 2
     if kind == "uniform":
-        L = np.full(n, 10.0 ** rng.uniform(-decades / 2, decades / 2))
-        k = np.full(n, 10.0 ** rng.uniform(-decades / 2, decades / 2))
+        L = np.full(n, 10.0 ** rng.uniform(-h, h))
+        k = np.full(n, 10.0 ** rng.uniform(-h, h))
     else:
-        L = 10.0 ** rng.uniform(-decades / 2, decades / 2, n)
-        k = 10.0 ** rng.uniform(-decades / 2, decades / 2, n)
-    if kind == "near-mechanism" and n >= 3:
-        i, j = rng.choice(n, 2, replace=False)
-        k[i] = k[j] = 1e-6 * k.max()
+        L = 10.0 ** rng.uniform(-h, h, n)
+        k = 10.0 ** rng.uniform(-h, h, n)
+    if kind == "near-mechanism":
+        k[rng.integers(n)] = 1e-9 * k.max()
+    if kind == "mechanism" and n >= 3:
+        k[rng.choice(n, 2, replace=False)] = 0.0
+    if kind == "passive-interior" and n >= 3:
+        k[rng.integers(1, n)] = 0.0
     if draw(st.booleans()):
         k[0] = 0.0
     return L, k
 
 
-@settings(max_examples=120, deadline=None)
-@given(chains(max_n=150, kinds=("random", "uniform")))
-def test_banded_matches_dense(Lk):
-    _check_banded_vs_dense(Lk)
+@settings(max_examples=80, deadline=None)
+@given(chains())
+def test_banded_matches_mpmath_six_decades(Lk):
+    L, k = Lk
+    c = cs.Chain(L, k)
+    cnt = min(3, len(L) - 1)
+    exact = mp_loads(L, k, cnt)
+    b = cs.buckling_modes(c, method="banded", count=cnt)
+    for m, e in zip(b.modes, exact):
+        if e == 0.0 or e < 1e-30 * max(exact):  # a mechanism mode
+            assert m.load == 0.0
+        else:
+            assert m.load == pytest.approx(e, rel=1e-12, abs=0)
+            assert m.energy_factor == pytest.approx(e, rel=1e-12, abs=0)
+    assert cs.critical_force(c, "banded") == b.critical_force
 
 
-@pytest.mark.xfail(
-    reason="known gap: the assembled pentadiagonal pencil loses ~eps*cond; at n ~ 200-500, "
-    "six decades or near-mechanisms dense and banded differ by 1e-9..1e-5 (see README of "
-    "the buckling branch / banded.rs notes)",
-    strict=False,
-)
-@settings(max_examples=60, deadline=None)
-@given(chains(max_n=500, decades=6.0))
-def test_banded_matches_dense_full_spec(Lk):
-    _check_banded_vs_dense(Lk)
-
-
-def _check_banded_vs_dense(Lk):
+@settings(max_examples=40, deadline=None)
+# no near-mechanisms here: a 1e-9 stiffness makes the assembled pencil too ill-conditioned for
+# dense (it is off by ~1e-9 relatively at n ~ 300); the mpmath test covers them
+@given(chains(max_n=500, decades=2.0, kinds=("random", "uniform", "mechanism", "passive-interior")))
+def test_banded_matches_dense_where_dense_is_accurate(Lk):
     L, k = Lk
     c = cs.Chain(L, k)
     d = cs.buckling_modes(c, method="dense")
     cnt = min(3, len(L) - 1)
     b = cs.buckling_modes(c, method="banded", count=cnt)
     for x, y in zip(b.modes, d.modes[:cnt]):
-        assert x.load == pytest.approx(y.load, rel=1e-10)
-        assert x.label == y.label or math.isclose(x.load, d.modes[1].load, rel_tol=1e-6)
-    assert cs.critical_force(c, "banded") == pytest.approx(d.critical_force, rel=1e-10)
+        if y.load == 0.0:
+            assert x.load == 0.0
+        else:
+            assert x.load == pytest.approx(y.load, rel=1e-10, abs=0)
 
 
-@pytest.mark.parametrize("n", [2, 3, 10, 100])
-def test_uniform_modes_count(n):
+def test_dense_is_not_accurate_at_six_decades():
+    # Why the six-decade reference is mpmath: dense (eps * cond of the assembled pencil)
+    # misses the lowest loads of such chains by far more than 1e-10.
+    rng = np.random.default_rng(3)
+    worst_dense = worst_banded = 0.0
+    for _ in range(5):
+        n = 40
+        L, k = 10.0 ** rng.uniform(-3, 3, n), 10.0 ** rng.uniform(-3, 3, n)
+        exact = mp_loads(L, k, 3)
+        c = cs.Chain(L, k)
+        d = cs.buckling_modes(c, method="dense").loads[:3]
+        b = cs.buckling_modes(c, method="banded", count=3).loads
+        worst_dense = max(worst_dense, max(abs(x - e) / e for x, e in zip(d, exact)))
+        worst_banded = max(worst_banded, max(abs(x - e) / e for x, e in zip(b, exact)))
+    assert worst_banded < 1e-13
+    assert worst_dense > 1e-8
+
+
+@pytest.mark.parametrize("n", [2, 3, 10, 100, 1000])
+def test_uniform_modes_closed_form(n):
     c = cs.Chain.uniform(n, 0.5, 2.0, passive_base=True)
     cnt = min(n - 1, 5)
     b = cs.buckling_modes(c, method="banded", count=cnt)
     exact = [4 * 2.0 / 0.5 * math.sin(j * math.pi / (2 * n)) ** 2 for j in range(1, cnt + 1)]
-    np.testing.assert_allclose(b.loads, exact, rtol=1e-10)
+    np.testing.assert_allclose(b.loads, exact, rtol=1e-13, atol=0)
     assert [m.half_waves for m in b.modes] == list(range(1, cnt + 1))
     assert [m.stable for m in b.modes] == [True] + [False] * (cnt - 1)
 
@@ -74,32 +130,19 @@ def test_mechanism():
         c = cs.Chain(np.ones(len(k)), k)
         assert cs.critical_force(c, "banded") == 0.0
         a = cs.buckling_modes(c, method="banded", count=len(k) - 1)
-        d = cs.buckling_modes(c, method="dense")
-        np.testing.assert_allclose(a.loads, d.loads, rtol=1e-10, atol=0)
+        exact = mp_loads(np.ones(len(k)), k, len(k) - 1)
         zeros = k.count(0) - 1
         assert (a.loads[:zeros] == 0).all() and (a.loads[zeros:] > 0).all()
+        np.testing.assert_allclose(a.loads[zeros:], exact[zeros:], rtol=1e-13, atol=0)
 
 
-@pytest.mark.parametrize("n", [10, 30, 100, 300, 1000])
-def test_euler_discrete_load_and_limit(n):
-    # L = l/n, k = EI n/l, k_1 = 0: exact discrete load (4k/L) sin^2(pi/(2n)),
-    # tending to pi^2 EI/l^2 (1 - pi^2/(12 n^2))
-    EI, l = 2.0, 3.0
-    c = cs.Chain.uniform(n, l / n, EI * n / l, passive_base=True)
-    p = cs.critical_force(c, "banded")
-    exact = 4 * (EI * n / l) / (l / n) * math.sin(math.pi / (2 * n)) ** 2
-    assert p == pytest.approx(exact, rel=1e-10)
-    euler = math.pi**2 * EI / l**2
-    err = (euler - p) / euler
-    assert err == pytest.approx(math.pi**2 / (12 * n**2), rel=2.0 / n**2)
-
-
-@pytest.mark.parametrize("n", [10_000, 100_000])
-def test_euler_large_n(n):
-    # beyond n ~ 1e3 the assembled pencil's round-off (~eps n^4 in the shift) shows: the
-    # load is still a Rayleigh quotient (an upper bound), within a few 1e-9 of the exact one
+@pytest.mark.parametrize("n", [10, 100, 1000, 10_000, 100_000])
+def test_euler_column(n):
+    # L = 1/n, k = n (EI = l = 1), passive base: exact (4k/L) sin^2(pi/(2n)); the error vs
+    # pi^2 shrinks like 1/n^2 with n^2 err -> pi^4/12
     c = cs.Chain.uniform(n, 1.0 / n, float(n), passive_base=True)
     p = cs.critical_force(c, "banded")
-    exact = 4 * n * n * math.sin(math.pi / (2 * n)) ** 2
-    assert p >= exact * (1 - 1e-14)
-    assert p == pytest.approx(exact, rel=1e-6)
+    exact = 4.0 * n * n * math.sin(math.pi / (2 * n)) ** 2
+    assert p == pytest.approx(exact, rel=1e-12, abs=0)
+    ratio = n * n * (math.pi**2 - p) / (math.pi**4 / 12)
+    assert ratio == pytest.approx(1.0, abs=0.5 / n**2 + 12e-15 * n**2)
