@@ -59,6 +59,8 @@ def chains(draw, max_n=60, decades=6.0, kinds=KINDS):
         k[rng.integers(1, n)] = 0.0
     if draw(st.booleans()):
         k[0] = 0.0
+    if not k.any():
+        k[-1] = 1.0  # at least one elastic joint (Chain's rule)
     return L, k
 
 
