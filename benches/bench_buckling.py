@@ -66,38 +66,50 @@ def table_single():
 
 
 _CHILD = """
-import resource, sys, time, chainstiff as cs
+import math, sys, time, chainstiff as cs
+def hwm():  # peak RSS of this process's own address space (kB); unlike ru_maxrss it is not
+    # inherited from the parent across fork/exec
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
 n = int(sys.argv[1])
 c = cs.Chain.uniform(n, 1.0 / n, float(n), passive_base=True)
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 t0 = time.perf_counter(); p = cs.critical_force(c, "banded"); t = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(t, p, peak / 1024, (peak - base) / 1024)
+exact = 4.0 * n * n * math.sin(math.pi / (2 * n)) ** 2
+print(t, p, abs(p - exact) / exact, n * n * (math.pi ** 2 - p) / (math.pi ** 4 / 12), hwm() / 1024)
 """
 
 
 def table_large():
-    print("\none chain, method='banded' (subprocess, RAYON_NUM_THREADS=1)")
-    print(f"{'n':>8} {'s':>8} {'ns/link':>8} {'load':>14} {'peak MB':>8} {'+MB':>6}")
+    print("\none chain (Euler column L = 1/n, k = n, passive base), method='banded'")
+    print("(fresh subprocess per size, RAYON_NUM_THREADS=1; +MB = peak RSS minus that of an idle")
+    print(" subprocess that imports chainstiff and solves n = 2)")
+    print(f"{'n':>8} {'s':>8} {'ns/link':>8} {'load':>18} {'rel err':>9} {'n^2 err/(pi^4/12)':>18} {'+MB':>7}")
     env = dict(os.environ, RAYON_NUM_THREADS="1")
-    for n in (10**3, 10**4, 10**5, 10**6):
+
+    def run(n):
         out = subprocess.run([sys.executable, "-c", _CHILD, str(n)], capture_output=True,
                              text=True, env=env, check=True).stdout.split()
-        t, p, peak, inc = map(float, out)
-        print(f"{n:>8} {t:8.4f} {t / n * 1e9:8.1f} {p:14.10f} {peak:8.1f} {inc:6.1f}")
+        return list(map(float, out))
+
+    base = min(run(2)[-1] for _ in range(3))
+    for n in (10**3, 10**4, 10**5, 10**6):
+        t, p, err, ratio, peak = min((run(n) for _ in range(3)), key=lambda r: r[0])
+        print(f"{n:>8} {t:8.4f} {t / n * 1e9:8.1f} {p:18.15f} {err:9.1e} {ratio:18.9f} {peak - base:7.1f}")
 
 
 def table_crossover():
     print("\ndense (all modes) vs banded (lowest mode / critical force only), one chain")
-    print(f"{'n':>6} {'dense ms':>10} {'banded modes ms':>16} {'banded cf ms':>13}")
-    for n in (3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 128, 256):
+    print(f"{'n':>6} {'dense ms':>10} {'banded modes ms':>16} {'dense cf ms':>12} {'banded cf ms':>13}")
+    for n in (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 128, 256):
         L, K = batch(1, n, seed=n)
         c = cs.Chain(L[0], K[0])
         r = max(3, 2000 // n)
         td = best(lambda: [cs.buckling_modes(c, "dense") for _ in range(r)]) / r
         tb = best(lambda: [cs.buckling_modes(c, "banded", 1) for _ in range(r)]) / r
+        tdc = best(lambda: [cs.critical_force(c, "dense") for _ in range(r)]) / r
         tc = best(lambda: [cs.critical_force(c, "banded") for _ in range(r)]) / r
-        print(f"{n:>6} {td * 1e3:10.4f} {tb * 1e3:16.4f} {tc * 1e3:13.4f}")
+        print(f"{n:>6} {td * 1e3:10.4f} {tb * 1e3:16.4f} {tdc * 1e3:12.4f} {tc * 1e3:13.4f}")
 
 
 if __name__ == "__main__":

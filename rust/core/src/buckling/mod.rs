@@ -80,8 +80,11 @@ impl FromStr for Method {
 }
 
 /// Number of links up to which [`Method::Auto`] uses the dense solver for
-/// [`buckling_modes`] (measured crossover, see `benches/bench_buckling.py`).
-pub const AUTO_CROSSOVER: usize = 24;
+/// [`buckling_modes`] with a `count`. Measured (`benches/bench_buckling.py`, release build):
+/// the banded solver is faster for `count = 1` at every `n` (0.0125 vs 0.0126 ms at n = 2,
+/// 0.0079 vs 0.0166 ms at n = 4, 0.046 vs 26.5 ms at n = 256) and more accurate (dense loses
+/// `~eps cond` of the assembled pencil), so only the trivial n = 2 stays dense.
+pub const AUTO_CROSSOVER: usize = 2;
 
 /// Largest chain for which [`Method::Auto`] with `count = None` returns every mode with the
 /// dense solver; longer chains get the lowest mode only (banded).
