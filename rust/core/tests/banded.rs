@@ -1,6 +1,9 @@
 //! The banded (bidiagonal Sturm count + Laguerre) solver against high-precision references,
 //! closed forms, Euler's column and the dense solver.
 
+// the references are mpmath values printed to 20 digits
+#![allow(clippy::excessive_precision)]
+
 use chainstiff_core::buckling::banded::{self, Banded};
 use chainstiff_core::buckling::dense;
 
