@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import math
 
+import chainstiff as cs
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import chainstiff as cs
 
 ALLOWED = (cs.InvalidInputError, cs.UnreachableError, cs.ConvergenceError)
 

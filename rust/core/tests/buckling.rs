@@ -140,7 +140,11 @@ fn banded_matches_dense_on_random_chains() {
     let mut seed = 7u64;
     for trial in 0..300 {
         let n = 2 + (trial * 37) % 120;
-        let (l, k) = random_chain(&mut seed, n, 3.0, trial % 3 == 0);
+        // Dense (Cholesky + symmetric QR) is itself only accurate to ~eps * cond: past n ~ 40 at
+        // three decades it is off by ~1e-10 (banded matches mpmath to 1e-15 there, see
+        // tests/test_banded.py), so longer chains are drawn from two decades.
+        let decades = if n > 40 { 2.0 } else { 3.0 };
+        let (l, k) = random_chain(&mut seed, n, decades, trial % 3 == 0);
         let c = Chain::new(l, k, None).unwrap();
         let d = buckling_modes(&c, Method::Dense, None).unwrap();
         let cnt = (n - 1).min(3);
@@ -210,22 +214,24 @@ fn euler_limit_of_uniform_pinned_chain() {
     // L = l/n, k = EI n/l, k_1 = 0: exact (4k/L) sin^2(pi/(2n)) -> pi^2 EI/l^2 (1 - pi^2/(12 n^2))
     let pi = std::f64::consts::PI;
     let mut prev_err = f64::INFINITY;
-    // The assembled pencil's round-off (~eps n^4 in the shift) limits this to n ~ 10^3 (see the
-    // banded module's notes); beyond that the error vs the exact discrete load is checked only.
-    for n in [10usize, 30, 100, 300, 1000] {
+    // The banded loads keep full relative accuracy at any n (bidiagonal Sturm counts), so
+    // the 1/n^2 law shows up to n = 1e5; tests/test_banded.py and the bench go to 1e6.
+    for n in [10usize, 30, 100, 300, 1000, 10_000, 100_000] {
         let nf = n as f64;
         let (l, k) = (1.0 / nf, nf);
         let c = Chain::uniform(n, l, k, true).unwrap();
         let p = critical_force(&c, Method::Banded).unwrap();
         let exact = 4.0 * k / l * (pi / (2.0 * nf)).sin().powi(2);
-        assert!(rel(p, exact) < 1e-9, "n {n}: {p} vs {exact}");
+        assert!(rel(p, exact) < 1e-12, "n {n}: {p} vs {exact}");
         let err = (pi * pi - p) / (pi * pi);
         let predicted = pi * pi / (12.0 * nf * nf);
+        // err = pi^2/(12 n^2) + O(n^-4); at n = 1e5 the load's round-off (~1e-15) is 1e-5 of it
         assert!(
-            (err / predicted - 1.0).abs() < 2.0 / (nf * nf),
+            (err / predicted - 1.0).abs() < 2.0 / (nf * nf) + 1e-4,
             "n {n}: {err} vs {predicted}"
         );
-        assert!(err < prev_err / 50.0);
+        // the error shrinks like 1/n^2: by ~(n / n_prev)^2 = 9..11 per step here
+        assert!(err < prev_err / 8.0, "n {n}: {err} vs previous {prev_err}");
         prev_err = err;
     }
 }

@@ -44,8 +44,8 @@ impl Pencil {
         }
         // T: theta_j contributes L_j a_j^2 = a_j on nodes j-1, j (1-based nodes; 0-based
         // unknown index = node - 1).
-        for j in 0..n {
-            let a = 1.0 / lengths[j];
+        for (j, &lj) in lengths.iter().enumerate() {
+            let a = 1.0 / lj;
             // unknowns j-1 (node j) and j-2 (node j-1) in 0-based y indexing:
             // theta_j (0-based link j) = a (Y_{j+1} - Y_j), Y_i = y[i-1].
             let hi = j; // y index of node j+1
