@@ -43,7 +43,10 @@ def table_batch():
             t = best(lambda: cs.critical_forces(L, K), 2 if rows == 10**6 else 3)
             note = ""
             if ref is not None:
-                sub = min(rows, 20_000 if n <= 10 else 5_000)
+                # the reference runs on the same full batch for n <= 10 (a subset is not
+                # representative: its per-row cost depends on the batch size); for n = 40 it
+                # would take minutes, so it is timed on 5000 rows and scaled
+                sub = rows if n <= 10 else min(rows, 5_000)
                 tr = best(lambda: ref.critical_forces(L[:sub], K[:sub]), 1) * rows / sub
                 note = "" if sub == rows else f" (ref timed on {sub} rows, scaled)"
                 print(f"{rows:>8} {n:>4} {t:9.4f} {t / rows * 1e6:9.3f} {tr:9.3f} {tr / t:8.1f}{note}")
