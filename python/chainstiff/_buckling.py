@@ -142,8 +142,8 @@ def critical_forces(
     >>> np.round(cs.critical_forces(L, K), 4)
     array([0.924 , 0.5858, 0.    ])
     """
-    if not isinstance(on_invalid, str) or on_invalid not in ("raise", "nan"):
-        raise InvalidInputError(f"on_invalid must be 'raise' or 'nan', got {on_invalid!r}")
+    # The core checks on_invalid, the shapes and every row; here only what PyO3 would not
+    # name clearly (the type of threads) and the conversion to contiguous float arrays.
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
             raise InvalidInputError(f"threads must be an int >= 1 or None, got {threads!r}")
@@ -153,17 +153,9 @@ def critical_forces(
         K = np.ascontiguousarray(stiffness, dtype=np.float64)
     except (TypeError, ValueError) as e:
         raise InvalidInputError(f"lengths and stiffness must be arrays of numbers: {e}") from None
-    if L.ndim != 2:
-        raise InvalidInputError(f"lengths must be 2-D (rows x links), got shape {L.shape}")
-    if K.ndim != 2:
-        raise InvalidInputError(f"stiffness must be 2-D (rows x links), got shape {K.shape}")
-    if L.shape != K.shape:
-        raise InvalidInputError(
-            f"stiffness must have the shape of lengths {L.shape}, got {K.shape}"
-        )
-    rows = L.shape[0]
-    if rows <= CHUNK_ROWS and not progress:
+    if L.ndim != 2 or (L.shape[0] <= CHUNK_ROWS and not progress):
         return _core.critical_forces(L, K, threads, on_invalid)
+    rows = L.shape[0]
     out = np.empty(rows)
     bar = None
     if progress:

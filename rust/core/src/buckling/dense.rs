@@ -18,12 +18,7 @@ use crate::error::{Error, Result};
 const MAX_SWEEPS: usize = 10_000;
 
 fn no_convergence(what: &str, n: usize) -> Error {
-    Error::NoConvergence {
-        method: "dense",
-        iterations: MAX_SWEEPS,
-        residual: f64::NAN,
-        hint: format!("{what} failed for a chain of {n} links"),
-    }
+    super::solver_failure("dense", MAX_SWEEPS, what, n)
 }
 
 /// The pencil as dense matrices `(P, T)`, each `(n-1) x (n-1)`.

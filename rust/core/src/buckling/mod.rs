@@ -125,6 +125,17 @@ pub struct BucklingAnalysis {
     pub method: Method,
 }
 
+/// The error of a dense eigensolver step (`what`) that failed within its iteration cap: no
+/// residual is known, so none is reported.
+pub(crate) fn solver_failure(method: &'static str, cap: usize, what: &str, n: usize) -> Error {
+    Error::NoConvergence {
+        method,
+        iterations: cap,
+        residual: f64::NAN,
+        hint: format!("{what} failed for a chain of {n} links"),
+    }
+}
+
 /// Number of passive joints (`k == 0`). Two or more make the chain a mechanism.
 pub(crate) fn passive_count(stiffness: &[f64]) -> usize {
     stiffness.iter().filter(|&&k| k == 0.0).count()

@@ -25,12 +25,7 @@ use crate::error::{Error, Result};
 const MAX_ITER: usize = 10_000;
 
 fn no_convergence(what: &str, n: usize) -> Error {
-    Error::NoConvergence {
-        method: "paper",
-        iterations: MAX_ITER,
-        residual: f64::NAN,
-        hint: format!("{what} failed for a chain of {n} links"),
-    }
+    super::solver_failure("paper", MAX_ITER, what, n)
 }
 
 /// The paper's matrices `(A, B)` of eq. 33, `(n+1) x (n+1)`.
