@@ -33,6 +33,22 @@ def test_user_guide_examples_run(tmp_path, monkeypatch):
             pytest.fail(f"guide.md python block {i} failed: {type(e).__name__}: {e}\n{block}")
 
 
+def test_readme_example_runs(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    monkeypatch.chdir(tmp_path)
+    blocks = _blocks((DOCS.parent / "README.md").read_text())
+    assert blocks, "README.md has no python example"
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), namespace)
+    assert namespace["forces"].shape == (1_000_000,)
+    assert [e.kind for e in namespace["curve"].events] == ["quasi-buckling"]
+    assert (tmp_path / "z-shape.png").stat().st_size > 5000
+
+
 def _documented_signatures() -> list:
     text = (DOCS / "api.md").read_text()
     found = []
