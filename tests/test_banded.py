@@ -131,3 +131,33 @@ def test_euler_column(n):
     assert p == pytest.approx(exact, rel=1e-12, abs=0)
     ratio = n * n * (math.pi**2 - p) / (math.pi**4 / 12)
     assert ratio == pytest.approx(1.0, abs=0.5 / n**2 + 12e-15 * n**2)
+
+
+@pytest.mark.parametrize("n", [10**3, 10**5])
+def test_long_chain_mode_shapes(n):
+    # Euler column, pinned base: mode j is sin(j pi x / l) at the nodes, and the reported
+    # energy factor is the Rayleigh quotient of the returned shape (equal to the load).
+    c = cs.Chain.uniform(n, 1.0 / n, float(n), passive_base=True)
+    a = cs.buckling_modes(c, method="banded", count=2)
+    x = np.arange(1, n) / n
+    for j, m in enumerate(a.modes, start=1):
+        theta = np.cumsum(m.angles)
+        y = np.cumsum(theta / n)[:-1]
+        y *= np.sign(y[0]) / np.max(np.abs(y))
+        exact = np.sin(j * np.pi * x)
+        exact /= np.max(np.abs(exact))
+        assert np.max(np.abs(y - exact)) < 1e-6
+        assert m.half_waves == j
+        assert m.energy_factor == pytest.approx(m.load, rel=1e-9)
+    assert [m.label for m in a.modes] == ["U", "ZU"]
+
+
+def test_long_clamped_column_mode():
+    # elastic (clamped-like) base: k_1 = k makes joint 1 a spring to the ground; the limit is
+    # the clamped-pinned column, (4.4934...)^2 EI / l^2 = 20.1907 EI / l^2
+    n = 20_000
+    c = cs.Chain.uniform(n, 1.0 / n, float(n))
+    m = cs.buckling_modes(c, method="banded", count=1).modes[0]
+    assert m.load == pytest.approx(20.19073, rel=1e-4)
+    assert m.label == "U" and m.half_waves == 1
+    assert m.energy_factor == pytest.approx(m.load, rel=1e-9)

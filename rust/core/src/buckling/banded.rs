@@ -42,13 +42,16 @@
 //!
 //! # Mode shapes
 //!
-//! The shape of each load (node displacements `y`, then `q = Dq y` and `fy`) is two steps of
-//! inverse iteration on the assembled pencil `P - lambda T` at the accurate load (T-orthogonal
-//! to the shapes already found; zero-load mechanism modes with a small negative shift). The
-//! shape is only as accurate as that factorisation (`~eps cond`); the reported load is always
-//! the certified one, and so is the energy factor: when the Rayleigh quotient of the computed
-//! shape (eq. 39) differs from the load by more than `1e-12` relatively it is replaced by the
-//! load.
+//! The shape of each load (node displacements `y`, then `q = Dq y` and `fy`) comes from the
+//! tridiagonal form `(K' T - lambda I + kappa t e_1^T) y = 0` (see `Shapes::tridiagonal_shape`):
+//! three steps of inverse iteration at the certified load, T-orthogonal to the shapes already
+//! found. Its entries are of the size of the loads, so the shapes stay accurate at any `n`
+//! (the Euler column's half-sine to `1e-6` at `n = 10^6`), where inverse iteration on the
+//! assembled pentadiagonal pencil (kept as the fallback) loses them past `n ~ 10^4`.
+//! Zero-load mechanism modes are exact: motion in two passive joints that keeps the tip on the
+//! axis. A shape whose Rayleigh quotient (eq. 39) misses the certified load by more than
+//! `1e-6` is reported as [`Error::NoConvergence`], never returned; within that, the reported
+//! energy factor is the certified load when the quotient differs from it by more than `1e-12`.
 //!
 //! Memory: three coefficients per link (24 MB at `n = 10^6`) for the loads; the shapes add the
 //! pencil (eleven vectors) when requested. Results depend on the input only (deterministic).
@@ -275,13 +278,35 @@ pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Buck
     let mut q = vec![0.0; n];
     let mut modes: Vec<Mode> = Vec::with_capacity(loads.len());
     for (j, &load) in loads.iter().enumerate() {
-        if load == 0.0 {
-            sh.mechanism_mode(lengths, j, tau)?;
+        let mut mode = if load == 0.0 {
+            if !sh.exact_mechanism_mode(lengths, stiffness, j) {
+                sh.mechanism_mode(lengths, j, tau)?;
+            }
+            joint_angles(lengths, &sh.x, &mut q);
+            make_mode(lengths, stiffness, q.clone(), None, load, j == 0)
         } else {
-            sh.shape(lengths, j, load)?;
-        }
-        joint_angles(lengths, &sh.x, &mut q);
-        let mut mode = make_mode(lengths, stiffness, q.clone(), None, load, j == 0);
+            // The tridiagonal form first (accurate at any n); the pentadiagonal inverse
+            // iteration only where it fails (repeated loads). A shape whose Rayleigh quotient
+            // misses the certified load by more than 1e-6 is an error, never a result.
+            let mut best = None;
+            for tridiagonal in [true, false] {
+                let ok = if tridiagonal {
+                    sh.tridiagonal_shape(lengths, stiffness, j, load)
+                } else {
+                    sh.shape(lengths, j, load).is_ok()
+                };
+                if !ok {
+                    continue;
+                }
+                joint_angles(lengths, &sh.x, &mut q);
+                let mode = make_mode(lengths, stiffness, q.clone(), None, load, j == 0);
+                if (mode.energy_factor - load).abs() <= 1e-6 * load {
+                    best = Some(mode);
+                    break;
+                }
+            }
+            best.ok_or_else(|| fail(n, 4, "the mode shape did not converge"))?
+        };
         if (mode.energy_factor - load).abs() > 1e-12 * load || !mode.energy_factor.is_finite() {
             mode.energy_factor = load;
         }
@@ -337,6 +362,62 @@ impl Shapes {
         self.pmax = self.pen.p0.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
         self.tmax = self.pen.t0.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
         self.found.clear();
+    }
+
+    /// The shape of the load `load > 0` from the tridiagonal form of the problem (module
+    /// notes): `P y = lambda T y` is `(M + kappa t e_1^T) y = 0` with `M = K' T - lambda I`
+    /// (`K' = diag(k_2..k_n)`, tridiagonal), `t = T^-1 e_1` and `kappa = k_1 / L_1^2`. Three
+    /// steps of inverse iteration, each one tridiagonal solve with partial pivoting plus the
+    /// Sherman-Morrison correction of the rank-one term; T-orthogonal to the shapes found
+    /// before. `M`'s entries are of the size of the loads, not of `P`'s (`~n^2` smaller for a
+    /// fine chain), so the shape stays accurate where the pentadiagonal pencil does not.
+    /// Returns false when a solve breaks down.
+    fn tridiagonal_shape(
+        &mut self,
+        lengths: &[f64],
+        stiffness: &[f64],
+        j: usize,
+        load: f64,
+    ) -> bool {
+        let m = self.pen.m();
+        let (t0, t1) = (&self.pen.t0[..m], &self.pen.t1[..m.saturating_sub(1)]);
+        let kp = &stiffness[1..];
+        let diag: Vec<f64> = (0..m).map(|i| kp[i] * t0[i] - load).collect();
+        let sub: Vec<f64> = (1..m).map(|i| kp[i] * t1[i - 1]).collect();
+        let sup: Vec<f64> = (0..m.saturating_sub(1)).map(|i| kp[i] * t1[i]).collect();
+        let Some(lu) = TridiagonalLu::new(&sub, &diag, &sup) else {
+            return false;
+        };
+        let kappa = stiffness[0] / (lengths[0] * lengths[0]);
+        // w = M^-1 t, with t = T^-1 e_1 (T is SPD: no pivoting needed, but the same solver)
+        let w = if kappa > 0.0 {
+            let Some(tt) = TridiagonalLu::new(t1, t0, t1) else {
+                return false;
+            };
+            let mut w = vec![0.0; m];
+            w[0] = 1.0;
+            tt.solve(&mut w);
+            lu.solve(&mut w);
+            Some(w)
+        } else {
+            None
+        };
+        self.start_vector(lengths, j);
+        if !Self::deflate_normalise(&mut self.x, &self.found) {
+            return false;
+        }
+        for _ in 0..3 {
+            lu.solve(&mut self.x);
+            if let Some(w) = &w {
+                // (M + kappa t e_1^T)^-1 b = u - kappa u_1 / (1 + kappa w_1) w, u = M^-1 b
+                let c = kappa * self.x[0] / (1.0 + kappa * w[0]);
+                self.x.iter_mut().zip(w).for_each(|(x, wi)| *x -= c * wi);
+            }
+            if !Self::deflate_normalise(&mut self.x, &self.found) {
+                return false;
+            }
+        }
+        true
     }
 
     /// Two (up to four, until the direction settles) inverse-iteration steps at the accurate
@@ -489,6 +570,36 @@ impl Shapes {
         }
     }
 
+    /// The `j`-th zero-load mechanism mode in closed form: the chain moves only in its passive
+    /// joints `a < b` (consecutive ones), `q_a = S0_b`, `q_b = -S0_a` (`S0_i` the length from
+    /// joint `i` to the tip), which keeps the tip on the axis (`y_n = sum S0_i q_i = 0`);
+    /// T-orthogonal to the shapes found before. Exact, so the modes deflated against it stay
+    /// accurate. Returns false if the chain has fewer than `j + 2` passive joints.
+    fn exact_mechanism_mode(&mut self, lengths: &[f64], stiffness: &[f64], j: usize) -> bool {
+        let passive: Vec<usize> = (0..stiffness.len())
+            .filter(|&i| stiffness[i] == 0.0)
+            .collect();
+        if passive.len() < j + 2 {
+            return false;
+        }
+        let (a, b) = (passive[j], passive[j + 1]);
+        let s0 = |i: usize| lengths[i..].iter().sum::<f64>();
+        let (qa, qb) = (s0(b), -s0(a));
+        let m = self.pen.m();
+        let (mut theta, mut y) = (0.0, 0.0);
+        for i in 0..m {
+            if i == a {
+                theta += qa;
+            }
+            if i == b {
+                theta += qb;
+            }
+            y += lengths[i] * theta;
+            self.x[i] = y;
+        }
+        Self::deflate_normalise(&mut self.x, &self.found)
+    }
+
     /// Zero-load mechanism modes: three steps of inverse iteration with a small negative
     /// shift (`P + tau T` is SPD; the null space gains `~1e9` per step), deflated against the
     /// shapes found so far.
@@ -520,5 +631,99 @@ impl Shapes {
         let y: Vec<f64> = self.x.iter().map(|v| v / nrm).collect();
         ty.iter_mut().for_each(|v| *v /= nrm);
         self.found.push((y, ty));
+    }
+}
+
+/// LU factorisation with partial pivoting of a tridiagonal matrix (LAPACK `dgttrf`/`dgttrs`):
+/// `sub`, `diag`, `sup` are its three diagonals. Pivoting keeps the solve stable for the
+/// indefinite, nearly singular matrices of inverse iteration. O(n).
+struct TridiagonalLu {
+    /// Multipliers.
+    l: Vec<f64>,
+    /// `U`'s diagonal and its two super-diagonals (the second from row interchanges).
+    u0: Vec<f64>,
+    u1: Vec<f64>,
+    u2: Vec<f64>,
+    /// Whether rows `i` and `i + 1` were interchanged.
+    swap: Vec<bool>,
+}
+
+impl TridiagonalLu {
+    fn new(sub: &[f64], diag: &[f64], sup: &[f64]) -> Option<Self> {
+        let m = diag.len();
+        let mut u0 = diag.to_vec();
+        let mut u1 = sup.to_vec();
+        u1.push(0.0);
+        let mut u2 = vec![0.0; m];
+        let mut l = vec![0.0; m];
+        let mut swap = vec![false; m];
+        let mut low = sub.to_vec();
+        low.push(0.0);
+        let scale = diag
+            .iter()
+            .chain(sub)
+            .chain(sup)
+            .fold(0.0f64, |a, &v| a.max(v.abs()));
+        let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
+        for i in 0..m.saturating_sub(1) {
+            // rows i (u0[i], u1[i], u2[i]) and i+1 (low[i], u0[i+1], u1[i+1])
+            if low[i].abs() > u0[i].abs() {
+                swap[i] = true;
+                let f = u0[i] / low[i];
+                l[i] = f;
+                let (a, b) = (u0[i + 1], u1[i + 1]);
+                u0[i] = low[i];
+                let (old1, old2) = (u1[i], u2[i]);
+                u1[i] = a;
+                u2[i] = b;
+                u0[i + 1] = old1 - f * a;
+                u1[i + 1] = old2 - f * b;
+            } else {
+                if u0[i] == 0.0 {
+                    u0[i] = tiny;
+                }
+                let f = low[i] / u0[i];
+                l[i] = f;
+                u0[i + 1] -= f * u1[i];
+                u1[i + 1] -= f * u2[i];
+            }
+        }
+        if m > 0 && u0[m - 1] == 0.0 {
+            u0[m - 1] = tiny;
+        }
+        if u0.iter().chain(&u1).chain(&u2).all(|v| v.is_finite()) {
+            Some(TridiagonalLu {
+                l,
+                u0,
+                u1,
+                u2,
+                swap,
+            })
+        } else {
+            None
+        }
+    }
+
+    /// Solves in place.
+    fn solve(&self, b: &mut [f64]) {
+        let m = self.u0.len();
+        for i in 0..m.saturating_sub(1) {
+            if self.swap[i] {
+                b.swap(i, i + 1);
+                b[i + 1] -= self.l[i] * b[i];
+            } else {
+                b[i + 1] -= self.l[i] * b[i];
+            }
+        }
+        for i in (0..m).rev() {
+            let mut v = b[i];
+            if i + 1 < m {
+                v -= self.u1[i] * b[i + 1];
+            }
+            if i + 2 < m {
+                v -= self.u2[i] * b[i + 2];
+            }
+            b[i] = v / self.u0[i];
+        }
     }
 }
