@@ -587,15 +587,15 @@ impl Shapes {
         let (qa, qb) = (s0(b), -s0(a));
         let m = self.pen.m();
         let (mut theta, mut y) = (0.0, 0.0);
-        for i in 0..m {
+        for (i, (&len, xi)) in lengths[..m].iter().zip(self.x.iter_mut()).enumerate() {
             if i == a {
                 theta += qa;
             }
             if i == b {
                 theta += qb;
             }
-            y += lengths[i] * theta;
-            self.x[i] = y;
+            y += len * theta;
+            *xi = y;
         }
         Self::deflate_normalise(&mut self.x, &self.found)
     }
