@@ -19,8 +19,9 @@ use rayon::prelude::*;
 use super::descent::constrained_min;
 use super::events::{jump_kind, quasi_buckling, Event, EventKind};
 use super::grid::{resolve_grid, solve_equilibria, GridOptions};
-use super::straight::{lowest_mode, Mode1};
+use super::straight::lowest_mode;
 use super::{check_finite, check_reach, kkt, reduced, target, Kind};
+use crate::buckling::Mode;
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 use crate::kinematics::{energy, tip};
@@ -157,7 +158,7 @@ struct Stable<'a> {
     st: State,
     cur_dy: f64,
     events: Vec<Event>,
-    mode1: Option<Mode1>,
+    mode1: Option<Mode>,
     straight0: bool,
 }
 
@@ -241,7 +242,7 @@ impl Stable<'_> {
                     let l = c.lengths();
                     let mut th = 0.0;
                     let mut lth2 = 0.0;
-                    for (lj, qj) in l.iter().zip(&m1.q) {
+                    for (lj, qj) in l.iter().zip(&m1.angles) {
                         th += qj;
                         lth2 += lj * th * th;
                     }
@@ -250,8 +251,8 @@ impl Stable<'_> {
                     } else {
                         0.0
                     };
-                    let qg: Vec<f64> = m1.q.iter().map(|v| mu * v).collect();
-                    let fg = Vector2::new(-m1.load, mu * m1.fy);
+                    let qg: Vec<f64> = m1.angles.iter().map(|v| mu * v).collect();
+                    let fg = Vector2::new(-m1.load, mu * m1.transverse_reaction);
                     let mut new =
                         kkt::newton(c, tgt, &qg, fg, 60).map(|(q, f)| State { q, f, d: dn });
                     let bad = match &new {
@@ -262,7 +263,7 @@ impl Stable<'_> {
                         let start: Vec<f64> = if dn > 0.0 {
                             qg.clone()
                         } else {
-                            m1.q.iter().map(|v| v * 1e-3).collect()
+                            m1.angles.iter().map(|v| v * 1e-3).collect()
                         };
                         if let Some((q, f)) = constrained_min(c, tgt, &start, 400) {
                             new = Some(State { q, f, d: dn });
