@@ -20,6 +20,16 @@ def _frozen(a: object, dtype: type = float) -> np.ndarray:
     return arr
 
 
+_CURVE_ARRAYS = ("dx", "dy", "fx", "fy", "axial_load", "energy", "angles", "stiffness")
+
+
+def _freeze_curve_arrays(obj: object) -> None:
+    """Read-only copies of the per-point arrays of a Curve or Curves (frozen dataclasses)."""
+    for name in _CURVE_ARRAYS:
+        object.__setattr__(obj, name, _frozen(getattr(obj, name)))
+    object.__setattr__(obj, "stable", _frozen(getattr(obj, "stable"), dtype=bool))
+
+
 def _fmt(a: np.ndarray, digits: int = 4) -> str:
     return np.array2string(np.asarray(a), precision=digits, separator=", ", suppress_small=True)
 
@@ -211,9 +221,7 @@ class Curve:
     follow: str
 
     def __post_init__(self) -> None:
-        for name in ("dx", "dy", "fx", "fy", "axial_load", "energy", "angles", "stiffness"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
-        object.__setattr__(self, "stable", _frozen(self.stable, dtype=bool))
+        _freeze_curve_arrays(self)
         object.__setattr__(self, "labels", tuple(self.labels))
         object.__setattr__(self, "events", tuple(self.events))
 
@@ -252,9 +260,7 @@ class Curves:
     follow: str
 
     def __post_init__(self) -> None:
-        for name in ("dx", "dy", "fx", "fy", "axial_load", "energy", "angles", "stiffness"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
-        object.__setattr__(self, "stable", _frozen(self.stable, dtype=bool))
+        _freeze_curve_arrays(self)
         object.__setattr__(self, "labels", tuple(tuple(lb) for lb in self.labels))
         object.__setattr__(self, "events", tuple(tuple(ev) for ev in self.events))
 
