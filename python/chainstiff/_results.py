@@ -23,11 +23,11 @@ def _frozen(a: object, dtype: type = float) -> np.ndarray:
 _CURVE_ARRAYS = ("dx", "dy", "fx", "fy", "axial_load", "energy", "angles", "stiffness")
 
 
-def _freeze_curve_arrays(obj: object) -> None:
+def _freeze_curve_arrays(obj: "Curve | Curves") -> None:
     """Read-only copies of the per-point arrays of a Curve or Curves (frozen dataclasses)."""
     for name in _CURVE_ARRAYS:
         object.__setattr__(obj, name, _frozen(getattr(obj, name)))
-    object.__setattr__(obj, "stable", _frozen(getattr(obj, "stable"), dtype=bool))
+    object.__setattr__(obj, "stable", _frozen(obj.stable, dtype=bool))
 
 
 def _fmt(a: np.ndarray, digits: int = 4) -> str:
