@@ -269,18 +269,13 @@ pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Buck
     let loads = Banded::new().loads(lengths, stiffness, count)?;
     let mut sh = Shapes::default();
     sh.setup(lengths, stiffness);
-    let kpos = stiffness
-        .iter()
-        .filter(|&&k| k > 0.0)
-        .fold(f64::INFINITY, |a, &k| a.min(k));
-    let total: f64 = lengths.iter().sum();
-    let tau = 1e-9 * kpos / total;
     let mut q = vec![0.0; n];
     let mut modes: Vec<Mode> = Vec::with_capacity(loads.len());
     for (j, &load) in loads.iter().enumerate() {
         let mut mode = if load == 0.0 {
+            // the solver puts exactly (passive joints - 1) loads at zero, one per closed form
             if !sh.exact_mechanism_mode(lengths, stiffness, j) {
-                sh.mechanism_mode(lengths, j, tau)?;
+                return Err(fail(n, 0, "a mechanism mode vanished"));
             }
             joint_angles(lengths, &sh.x, &mut q);
             make_mode(lengths, stiffness, q.clone(), None, load, j == 0)
@@ -598,23 +593,6 @@ impl Shapes {
             *xi = y;
         }
         Self::deflate_normalise(&mut self.x, &self.found)
-    }
-
-    /// Zero-load mechanism modes: three steps of inverse iteration with a small negative
-    /// shift (`P + tau T` is SPD; the null space gains `~1e9` per step), deflated against the
-    /// shapes found so far.
-    fn mechanism_mode(&mut self, lengths: &[f64], j: usize, tau: f64) -> Result<()> {
-        self.start_vector(lengths, j + 1);
-        if !Self::deflate_normalise(&mut self.x, &self.found) {
-            return Err(fail(self.pen.m() + 1, 0, "the start vector vanished"));
-        }
-        self.factor(-tau);
-        for it in 0..3 {
-            if !self.step() {
-                return Err(fail(self.pen.m() + 1, it, "the mechanism vector vanished"));
-            }
-        }
-        Ok(())
     }
 
     /// Records `self.x` as a found mode (T-normalised).
