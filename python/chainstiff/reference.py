@@ -125,8 +125,8 @@ def _as_chain(chain: object) -> _Chain:
     return _Chain(L.copy(), k.copy(), q0.copy())
 
 
-def _angles(c: _Chain, q: object, name: str = "q") -> np.ndarray:
-    q = _vector(name, q)
+def _angles(c: _Chain, values: object, name: str = "q") -> np.ndarray:
+    q = _vector(name, values)
     if q.shape[0] != c.n:
         raise ValueError(f"{name} must have {c.n} entries (got {q.shape[0]})")
     if not np.all(np.isfinite(q)):
