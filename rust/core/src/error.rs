@@ -26,6 +26,32 @@ pub enum Error {
     /// The requested tip position is out of the chain's reach.
     #[error("the tip target ({x:.6}, {y:.6}) is out of reach: {reason}")]
     Unreachable { x: f64, y: f64, reason: String },
+    /// A buffer whose size grows with the input could not be allocated: `what` for a chain
+    /// of `n` links needs `bytes` bytes.
+    #[error("{what} for a chain of {n} links needs {} which cannot be allocated", fmt_bytes(*bytes))]
+    OutOfMemory {
+        what: &'static str,
+        n: usize,
+        bytes: u128,
+    },
+    /// The computation was cancelled through its [`crate::cancel::Token`] (Ctrl-C).
+    #[error("interrupted")]
+    Interrupted,
+}
+
+fn fmt_bytes(bytes: u128) -> String {
+    const UNITS: [&str; 5] = ["bytes", "kB", "MB", "GB", "TB"];
+    let mut v = bytes as f64;
+    let mut u = 0;
+    while v >= 1000.0 && u + 1 < UNITS.len() {
+        v /= 1000.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{bytes} bytes")
+    } else {
+        format!("{v:.3} {} ({bytes} bytes)", UNITS[u])
+    }
 }
 
 fn fmt_invalid(name: &str, index: Option<usize>, reason: &str) -> String {

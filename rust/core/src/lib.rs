@@ -5,7 +5,9 @@
 //! Zhao, Klimchik, Pashkevich and Chablat (*Non-linear stiffness behavior of planar serial
 //! robotic manipulators*); equation numbers in doc comments are the paper's.
 
+pub mod alloc;
 pub mod buckling;
+pub mod cancel;
 pub mod chain;
 pub mod equilibrium;
 pub mod error;

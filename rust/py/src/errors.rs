@@ -4,7 +4,7 @@
 
 use chainstiff_core::Error;
 use pyo3::create_exception;
-use pyo3::exceptions::{PyArithmeticError, PyValueError};
+use pyo3::exceptions::{PyArithmeticError, PyKeyboardInterrupt, PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
 create_exception!(
@@ -33,6 +33,8 @@ pub fn to_py(e: Error) -> PyErr {
         Error::InvalidInput { .. } => InvalidInputError::new_err(msg),
         Error::Unreachable { .. } => UnreachableError::new_err(msg),
         Error::NoConvergence { .. } => ConvergenceError::new_err(msg),
+        Error::OutOfMemory { .. } => PyMemoryError::new_err(msg),
+        Error::Interrupted => PyKeyboardInterrupt::new_err(msg),
     }
 }
 

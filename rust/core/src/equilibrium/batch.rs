@@ -38,6 +38,7 @@ fn at_row(e: Error, row: usize) -> Error {
             y,
             reason: format!("row {row}: {reason}"),
         },
+        e @ (Error::OutOfMemory { .. } | Error::Interrupted) => e,
     }
 }
 
