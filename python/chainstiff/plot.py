@@ -18,9 +18,13 @@ object with ``lengths``, ``stiffness`` and ``initial_angles`` arrays, or a tuple
 
 from __future__ import annotations
 
-from typing import Any, Iterable, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 try:  # the only eager matplotlib import: fail early with an actionable message
     import matplotlib  # noqa: F401
@@ -77,7 +81,7 @@ _UNSTABLE_ALPHA = 0.55
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
-def _new_axes(ax: Any, figsize: Tuple[float, float]) -> Tuple[Any, Any, bool]:
+def _new_axes(ax: Any, figsize: Tuple[float, float]) -> Tuple[Figure, Axes, bool]:
     """Return ``(fig, ax, created)``; create a constrained-layout figure when ``ax`` is None."""
     if ax is not None:
         return ax.figure, ax, False
@@ -171,7 +175,7 @@ def curve(
     show_events: bool = True,
     label: Optional[str] = None,
     color: Any = None,
-) -> Tuple[Any, Any]:
+) -> Tuple[Figure, Axes]:
     """Draw a force-deflection curve.
 
     Parameters
@@ -190,12 +194,15 @@ def curve(
     color : optional
         Line colour (default: the next colour of the axes' cycle).
 
-    Stable points are drawn solid, unstable points dashed and faded.  At ``buckling`` and
-    ``snap`` events the line is broken and the jump drawn dotted.
-
     Returns
     -------
-    (fig, ax)
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
+
+    Notes
+    -----
+    Stable points are drawn solid, unstable points dashed and faded.  At ``buckling`` and
+    ``snap`` events the line is broken and the jump drawn dotted.
     """
     if y not in _Y_LABELS:
         raise ValueError(f"y must be one of {sorted(_Y_LABELS)}, got {y!r}")
@@ -344,7 +351,7 @@ def shapes(
     angles_list: Any,
     ax: Any = None,
     labels: Optional[Sequence[Optional[str]]] = None,
-) -> Tuple[Any, Any]:
+) -> Tuple[Figure, Axes]:
     """Draw chain shapes: links as lines from the base at the origin, joints as dots.
 
     Parameters
@@ -359,7 +366,8 @@ def shapes(
 
     Returns
     -------
-    (fig, ax)
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
     """
     lengths, stiffness, _ = _chain_arrays(chain)
     qs, names = _angle_items(angles_list, lengths.size)
@@ -385,7 +393,7 @@ def curve_shapes(
     every: Optional[int] = None,
     ax: Any = None,
     cmap: str = "viridis",
-) -> Tuple[Any, Any]:
+) -> Tuple[Figure, Axes]:
     """Draw the chain shapes along a force-deflection curve, coloured by deflection.
 
     Parameters
@@ -397,12 +405,15 @@ def curve_shapes(
     cmap : str
         Colormap for the deflection ``d_x``.
 
-    Unstable points are drawn dashed.  With at most 8 shapes each gets a legend entry
-    ``d_x = ...``; otherwise a colorbar shows the deflection.
-
     Returns
     -------
-    (fig, ax)
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
+
+    Notes
+    -----
+    Unstable points are drawn dashed.  With at most 8 shapes each gets a legend entry
+    ``d_x = ...``; otherwise a colorbar shows the deflection.
     """
     import matplotlib
 
@@ -454,7 +465,7 @@ def modes(
     count: Optional[int] = None,
     ax: Any = None,
     normalize: bool = True,
-) -> Tuple[Any, Any]:
+) -> Tuple[Figure, Axes]:
     """Draw buckling mode shapes: node lateral displacement against position along the chain.
 
     Uses linearised kinematics: ``theta_s = q_1 + ... + q_s`` and ``y_j = sum_{s<=j} L_s
@@ -470,12 +481,15 @@ def modes(
     normalize : bool
         Scale each shape to unit peak displacement (the mode's own scale is arbitrary).
 
-    The stable (lowest) mode is solid, the others dashed; each legend entry gives the mode
-    number, label, joint sign pattern and load.
-
     Returns
     -------
-    (fig, ax)
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
+
+    Notes
+    -----
+    The stable (lowest) mode is solid, the others dashed; each legend entry gives the mode
+    number, label, joint sign pattern and load.
     """
     L = _chain_arrays(lengths)[0]
     mode_list = list(getattr(analysis, "modes", analysis))
@@ -576,7 +590,7 @@ def energy_map(
     elbow: int = +1,
     span: Optional[float] = None,
     cmap: str = "viridis",
-) -> Tuple[Any, Any]:
+) -> Tuple[Figure, Axes]:
     """Strain energy on the tip constraint, the paper's energy method made visible.
 
     For ``n = 3``: the energy against the first joint angle ``q_1`` on both elbow branches
@@ -609,7 +623,8 @@ def energy_map(
 
     Returns
     -------
-    (fig, ax)
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
     """
     L, k, q0 = _chain_arrays(chain)
     n = L.size
