@@ -20,6 +20,8 @@ nav:
   - API reference: reference.md
   - Command line: cli.md
   - Gallery: gallery.md
+  - Performance: performance.md
+  - Accuracy: accuracy.md
 plugins:
   - search
   - mkdocstrings:
