@@ -20,7 +20,7 @@ def test_site_builds_strict_with_generated_pages(tmp_path):
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
     )
     assert r.returncode == 0, r.stdout + r.stderr
-    for page in ["index.html", "theory/index.html", "reference/index.html", "cli/index.html", "gallery/index.html"]:
+    for page in ["index.html", "theory/index.html", "performance/index.html", "accuracy/index.html", "reference/index.html", "cli/index.html", "gallery/index.html"]:
         assert (site / page).is_file(), page
     assert not (site / "hooks").exists(), "the build hooks are not published"
     cli = (site / "cli" / "index.html").read_text()
@@ -32,3 +32,6 @@ def test_site_builds_strict_with_generated_pages(tmp_path):
         assert f'id="chainstiff.{name}"' in reference, name
     gallery = sorted((site / "gallery").glob("*.png"))
     assert len(gallery) >= 10 and all(p.stat().st_size > 5000 for p in gallery)
+    accuracy = (site / "accuracy" / "index.html").read_text()
+    assert "1.23240811781" in accuracy  # the 50-digit load of L = (1, 1e-8, 1, 1), printed by the build
+    assert (site / "performance-critical-force.png").stat().st_size > 5000

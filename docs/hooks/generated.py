@@ -88,20 +88,19 @@ def _best_time(fn, repeat: int = 5) -> float:
 
 
 def _performance_markdown(site_files, config) -> str:
+    import chainstiff as cs
     import matplotlib.pyplot as plt
     import numpy as np
-
-    import chainstiff as cs
 
     rows = []
     ns = [4, 16, 64, 256, 1024, 4096, 16384, 65536, 262144, 1048576]
     for n in ns:
         chain = cs.Chain.uniform(n)
-        t = _best_time(lambda: cs.critical_force(chain), repeat=5 if n < 10**5 else 2)
+        t = _best_time(lambda chain=chain: cs.critical_force(chain), repeat=5 if n < 10**5 else 2)
         tr = None
         if n <= 256:
             ref = ([1.0] * n, [1.0] * n)
-            tr = _best_time(lambda: cs.reference.critical_force(ref), repeat=3)
+            tr = _best_time(lambda ref=ref: cs.reference.critical_force(ref), repeat=3)
         rows.append((n, t, tr))
     fig, ax = plt.subplots(figsize=(6.4, 4.2), layout="constrained")
     ax.loglog([r[0] for r in rows], [r[1] for r in rows], "o-", label="chainstiff (banded, Rust)")
@@ -136,10 +135,8 @@ def _performance_markdown(site_files, config) -> str:
 def _accuracy_markdown() -> str:
     import math
 
-    import mpmath as mp
-    import numpy as np
-
     import chainstiff as cs
+    import mpmath as mp
 
     lines = ["### Euler's column", "",
              "Pinned base, `n` links of length `1/n`, `k = n` (so `EI = l = 1`): the exact discrete load is "
@@ -175,7 +172,6 @@ def _accuracy_markdown() -> str:
     paper = {"U": "0.9240", "ZU": "2.3057", "Z": "3.5199 (rounded eigenvalue; exact 3.5203)"}
     for i, m in enumerate(cs.buckling_modes(cs.Chain.uniform(4)).modes):
         lines.append(f"| {i + 1} | {m.label} | {m.load:.6f} | {paper.get(m.label, '')} |")
-    del np
     return "\n".join(lines) + "\n"
 
 
