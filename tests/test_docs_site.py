@@ -20,7 +20,9 @@ def test_site_builds_strict_with_generated_pages(tmp_path):
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
     )
     assert r.returncode == 0, r.stdout + r.stderr
-    for page in ["index.html", "theory/index.html", "performance/index.html", "accuracy/index.html", "reference/index.html", "cli/index.html", "gallery/index.html"]:
+    pages = ["index.html", "theory/index.html", "performance/index.html", "accuracy/index.html",
+             "reference/index.html", "cli/index.html", "gallery/index.html"]
+    for page in pages:
         assert (site / page).is_file(), page
     assert not (site / "hooks").exists(), "the build hooks are not published"
     cli = (site / "cli" / "index.html").read_text()
