@@ -185,8 +185,7 @@ def test_bad_batch_input():
         cs.critical_forces(L[:, :1], K[:, :1])
     with pytest.raises(cs.InvalidInputError, match="stiffness must have the shape of lengths"):
         cs.critical_forces(L, K[:, :2])
-    with pytest.raises(cs.InvalidInputError, match="lengths must be 2-D"):
-        cs.critical_forces(L[0], K[0])
+    assert cs.critical_forces(L[0], K[0]) == cs.critical_force(cs.Chain(L[0], K[0]))  # one (n,) chain
     bad = L.copy()
     bad[2, 1] = np.inf
     with pytest.raises(cs.InvalidInputError, match=r"^row 2: lengths\[1\] must be finite"):

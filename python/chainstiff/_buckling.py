@@ -10,11 +10,11 @@ from typing import Optional
 
 import numpy as np
 
-from . import _core
+from . import _arrays, _core
 from ._core import Chain, InvalidInputError
 from ._results import BucklingAnalysis, Mode
 
-__all__ = ["critical_force", "buckling_modes", "critical_forces"]
+__all__ = ["critical_force", "buckling_modes", "critical_forces", "buckling_loads"]
 
 #: Rows per call into the core in :func:`critical_forces` (bounds memory, lets a progress
 #: bar advance between chunks).
@@ -115,25 +115,34 @@ def critical_forces(
     threads: Optional[int] = None,
     on_invalid: str = "raise",
     progress: bool = False,
-) -> np.ndarray:
+    row_offset: int = 0,
+):
     """Critical forces of many straight chains at once, in parallel.
 
     Parameters
     ----------
-    lengths, stiffness : array_like, shape (B, n)
-        One chain per row (same rules as :class:`Chain`).
+    lengths, stiffness : array_like or DataFrame, shape (..., n)
+        One chain per row (same rules as :class:`Chain`), broadcast against each other as in
+        NumPy: a ``(n,)`` lengths row with ``(B, n)`` stiffnesses shares the geometry, and
+        ``(..., n)`` stacks give ``(...)`` results. pandas DataFrames (nullable columns too:
+        ``pd.NA`` counts as NaN, an invalid entry) give a Series on their index.
     threads : int, optional
         Worker threads (``>= 1``); ``None`` uses every core. The results do not depend on it.
     on_invalid : {"raise", "nan"}
         ``"raise"``: an :class:`InvalidInputError` naming the first bad row
         (``"row 3: stiffness[1] must be >= 0, got -1"``); ``"nan"``: NaN for that row.
+        A solver failure on a valid row is always raised (:class:`ConvergenceError`).
     progress : bool
         Show a tqdm progress bar over chunks of ``CHUNK_ROWS`` rows.
+    row_offset : int
+        Global index of the first row, for error messages when the caller works in chunks
+        (row ``b`` of this call is reported as ``row_offset + b``).
 
     Returns
     -------
-    ndarray, shape (B,)
-        The critical force of each row (the same numbers as :func:`critical_force`).
+    ndarray, shape (...), or Series
+        The critical force of each row (the same numbers as :func:`critical_force`); a
+        float for a single ``(n,)`` chain.
 
     Examples
     --------
@@ -141,34 +150,111 @@ def critical_forces(
     >>> L = np.ones((3, 4)); K = np.array([[1, 1, 1, 1], [0, 1, 1, 1], [0, 0, 1, 1.0]])
     >>> np.round(cs.critical_forces(L, K), 4)
     array([0.924 , 0.5858, 0.    ])
+    >>> np.round(cs.critical_forces(np.ones(4), K), 4)   # shared geometry
+    array([0.924 , 0.5858, 0.    ])
+    >>> cs.critical_forces(L, K[:2], on_invalid="nan")
+    Traceback (most recent call last):
+    ...
+    chainstiff.InvalidInputError: stiffness must have the shape of lengths (3, 4) or broadcast with it, got (2, 4)
     """
-    # The core checks on_invalid, the shapes and every row; here only what PyO3 would not
-    # name clearly (the type of threads) and the conversion to contiguous float arrays.
-    if threads is not None:
-        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-            raise InvalidInputError(f"threads must be an int >= 1 or None, got {threads!r}")
-        threads = int(threads)
-    try:
-        L = np.ascontiguousarray(lengths, dtype=np.float64)
-        K = np.ascontiguousarray(stiffness, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise InvalidInputError(f"lengths and stiffness must be arrays of numbers: {e}") from None
-    if L.ndim != 2 or (L.shape[0] <= CHUNK_ROWS and not progress):
-        return _core.critical_forces(L, K, threads, on_invalid)
-    rows = L.shape[0]
-    out = np.empty(rows)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
+    threads = _arrays.check_threads(threads)
+    row_offset = _arrays.check_row_offset(row_offset)
+    rows = _arrays.as_rows(lengths, stiffness)
+    L, K = rows.lengths, rows.stiffness
+    out = np.empty(L.shape[0])
 
-        bar = tqdm(total=rows, unit="chain", desc="critical_forces")
-    try:
-        for start in range(0, rows, CHUNK_ROWS):
-            stop = min(rows, start + CHUNK_ROWS)
-            out[start:stop] = _core.critical_forces(L, K, threads, on_invalid, start, stop)
-            if bar is not None:
-                bar.update(stop - start)
-    finally:
-        if bar is not None:
-            bar.close()
-    return out
+    def chunk(start: int, stop: int) -> None:
+        out[start:stop] = _core.critical_forces_at(
+            L[start:stop], K[start:stop], threads, on_invalid, row_offset + start
+        )
+
+    _arrays.run_chunks(L.shape[0], CHUNK_ROWS, progress, "critical_forces", chunk)
+    return _arrays.shape_like(rows, out)
+
+
+#: Label of a first mode by its code in the core's batched loads.
+_LABELS = np.array(["U", "Z", "ZU"] + [""] * 253, dtype=object)
+
+
+def _first_modes(code, signs):
+    """Label strings and sign patterns (``"+---"``; ``""`` for a row without a result) from
+    the core's codes and ``(B, n)`` ASCII bytes."""
+    labels = _LABELS[code].astype(str)
+    n = signs.shape[1]
+    patterns = np.ascontiguousarray(signs).view(f"S{n}").ravel().astype(str)
+    return labels, patterns
+
+
+def buckling_loads(
+    lengths,
+    stiffness,
+    count: int = 1,
+    labels: bool = False,
+    threads: Optional[int] = None,
+    on_invalid: str = "raise",
+    progress: bool = False,
+    row_offset: int = 0,
+):
+    """The lowest ``count`` buckling loads of many straight chains, in parallel.
+
+    The certified banded solver (Sturm counts bracket every load) on every row, exactly as
+    ``buckling_modes(Chain(l, k), method="banded", count=count)`` would: the same numbers
+    whatever the thread count. Sweeps use it for the gap between the first loads and the
+    shape class of the first mode.
+
+    Parameters
+    ----------
+    lengths, stiffness : array_like or DataFrame, shape (..., n)
+        As in :func:`critical_forces` (broadcasting, pandas, nullable columns).
+    count : int
+        Loads per row, ``1 <= count <= n - 1``.
+    labels : bool
+        Also return the first mode's label (``"U"``, ``"Z"``, ``"ZU"``) and joint sign
+        pattern (``"+---"``) of each row.
+    threads, on_invalid, progress, row_offset
+        As in :func:`critical_forces`. Under ``on_invalid="nan"`` a bad row has NaN loads,
+        an empty label and empty signs.
+
+    Returns
+    -------
+    loads : ndarray, shape (..., count), or DataFrame
+        Ascending loads of each row (``0.0`` for the mechanism modes of a chain with two or
+        more passive joints); for DataFrame input a DataFrame with columns ``load1..``.
+    labels, signs : ndarray of str, shape (...), or Series
+        Only when ``labels=True``: the tuple ``(loads, labels, signs)``.
+
+    Examples
+    --------
+    >>> import numpy as np, chainstiff as cs
+    >>> P = cs.buckling_loads(np.ones(4), [[1, 1, 1, 1], [0, 1, 1, 1.0]], count=3)
+    >>> np.round(P, 4)
+    array([[0.924 , 2.3057, 3.5203],
+           [0.5858, 2.    , 3.4142]])
+    >>> P, lab, sg = cs.buckling_loads(np.ones(4), np.ones(4), count=2, labels=True)
+    >>> np.round(P, 4), str(lab), str(sg)
+    (array([0.924 , 2.3057]), 'U', '+---')
+    """
+    threads = _arrays.check_threads(threads)
+    row_offset = _arrays.check_row_offset(row_offset)
+    rows = _arrays.as_rows(lengths, stiffness)
+    L, K = rows.lengths, rows.stiffness
+    B, n = L.shape
+    count = _arrays.check_count(count, n)
+    loads = np.empty((B, count))
+    codes = np.empty(B, dtype=np.uint8) if labels else None
+    signs = np.empty((B, n), dtype=np.uint8) if labels else None
+
+    def chunk(start: int, stop: int) -> None:
+        r = _core.buckling_loads(L[start:stop], K[start:stop], count, bool(labels), threads,
+                                 on_invalid, row_offset + start)
+        loads[start:stop] = r[0]
+        if codes is not None and signs is not None:
+            codes[start:stop] = r[1]
+            signs[start:stop] = r[3]
+
+    _arrays.run_chunks(B, CHUNK_ROWS, progress, "buckling_loads", chunk)
+    out = _arrays.shape_like(rows, loads, [f"load{j + 1}" for j in range(count)])
+    if codes is None or signs is None:
+        return out
+    lab, sg = _first_modes(codes, signs)
+    return out, _arrays.shape_like(rows, lab), _arrays.shape_like(rows, sg)

@@ -8,6 +8,7 @@ mod chain;
 mod convert;
 mod equilibrium;
 mod errors;
+mod sweep;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -15,5 +16,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     chain::register(m)?;
     buckling::register(m)?;
     equilibrium::register(m)?;
+    sweep::register(m)?;
     Ok(())
 }

@@ -22,6 +22,7 @@ pub mod force;
 pub mod grid;
 pub mod kkt;
 pub mod reduced;
+pub mod rows;
 pub mod straight;
 
 use nalgebra::{Matrix2, Vector2};

@@ -1,0 +1,338 @@
+//! Bindings of the sweep kernels: batched loads and first modes
+//! (`chainstiff_core::buckling::loads`), critical forces with a global row offset, and
+//! force-deflection curves of rows with per-row sweeps (`chainstiff_core::equilibrium::rows`).
+//! Thin: convert, release the GIL, map errors.
+
+use chainstiff_core::buckling::loads::{self, FirstModes, Policy};
+use chainstiff_core::buckling::{self, Method, OnInvalid, RowError};
+use chainstiff_core::equilibrium::rows::force_deflection_rows;
+use chainstiff_core::equilibrium::{CurveOptions, Follow, GridOptions};
+use chainstiff_core::Error;
+use numpy::ndarray::{Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyList, PyTuple};
+
+use crate::convert::{arr2, shape_str};
+use crate::errors::{invalid, to_py, ConvergenceError};
+
+fn row_err(e: RowError) -> PyErr {
+    let msg = e.to_string();
+    match e.error {
+        Error::InvalidInput { .. } => invalid(msg),
+        Error::NoConvergence { .. } => ConvergenceError::new_err(msg),
+        Error::Unreachable { .. } => crate::errors::UnreachableError::new_err(msg),
+        other => to_py(other),
+    }
+}
+
+fn threads_of(threads: Option<i64>) -> PyResult<Option<usize>> {
+    match threads {
+        None => Ok(None),
+        Some(t) if t >= 1 => Ok(Some(t as usize)),
+        Some(t) => Err(invalid(format!("threads must be >= 1 or None, got {t}"))),
+    }
+}
+
+fn policy_of(on_invalid: &str) -> PyResult<Policy> {
+    if on_invalid == "collect" {
+        return Ok(Policy::Collect);
+    }
+    on_invalid
+        .parse::<OnInvalid>()
+        .map(Policy::Batch)
+        .map_err(to_py)
+}
+
+/// Row-major slices of two `(B, n)` arrays of the same shape.
+fn pair<'a>(
+    l: &'a PyReadonlyArray2<'_, f64>,
+    k: &'a PyReadonlyArray2<'_, f64>,
+) -> PyResult<(&'a [f64], &'a [f64], usize, usize)> {
+    if l.shape() != k.shape() {
+        return Err(invalid(format!(
+            "stiffness must have the shape of lengths {}, got {}",
+            shape_str(l.shape()),
+            shape_str(k.shape())
+        )));
+    }
+    let (rows, n) = (l.shape()[0], l.shape()[1]);
+    match (l.as_slice(), k.as_slice()) {
+        (Ok(a), Ok(b)) => Ok((a, b, rows, n)),
+        _ => Err(invalid("lengths and stiffness must be C-contiguous")),
+    }
+}
+
+/// `(message list)` of the collected row errors: `[(row, message), ...]`.
+fn errors_list<'py>(py: Python<'py>, errs: &[RowError]) -> PyResult<Bound<'py, PyList>> {
+    let out = PyList::empty(py);
+    for e in errs {
+        out.append((e.row, e.error.to_string()))?;
+    }
+    Ok(out)
+}
+
+/// Critical forces of the rows of ``(B, n)`` arrays; errors name row ``row_offset + b``.
+#[pyfunction]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", row_offset=0))]
+fn critical_forces_at<'py>(
+    py: Python<'py>,
+    lengths: &Bound<'py, PyAny>,
+    stiffness: &Bound<'py, PyAny>,
+    threads: Option<i64>,
+    on_invalid: &str,
+    row_offset: usize,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
+    let threads = threads_of(threads)?;
+    let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
+    let (ls, ks, rows, n) = pair(&l, &k)?;
+    let mut out = vec![0.0; rows];
+    py.detach(|| {
+        buckling::batch::with_threads(threads, || {
+            buckling::critical_forces(ls, ks, n, &mut out, oi, row_offset)
+        })
+    })
+    .map_err(to_py)?
+    .map_err(row_err)?;
+    Ok(PyArray1::from_vec(py, out))
+}
+
+/// The ``count`` lowest loads of each row: ``(loads (B, count), label codes (B,) uint8 or
+/// None, half_waves (B,) uint32 or None, signs (B, n) uint8 ASCII or None, angles (B, n) or
+/// None, errors [(row, message)])``. ``on_invalid`` is ``"raise"``, ``"nan"`` or
+/// ``"collect"`` (NaN for every failing row, all errors returned).
+#[pyfunction]
+#[pyo3(signature = (lengths, stiffness, count=1, first_mode=false, threads=None, on_invalid="raise", row_offset=0, method="banded"))]
+#[allow(clippy::too_many_arguments)]
+fn buckling_loads<'py>(
+    py: Python<'py>,
+    lengths: &Bound<'py, PyAny>,
+    stiffness: &Bound<'py, PyAny>,
+    count: i64,
+    first_mode: bool,
+    threads: Option<i64>,
+    on_invalid: &str,
+    row_offset: usize,
+    method: &str,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let policy = policy_of(on_invalid)?;
+    let threads = threads_of(threads)?;
+    let method: Method = method.parse().map_err(to_py)?;
+    let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
+    let (ls, ks, rows, n) = pair(&l, &k)?;
+    if count < 1 || (n >= 2 && count as usize > n - 1) {
+        return Err(invalid(format!(
+            "count must be between 1 and n - 1 = {}, got {count}",
+            n.saturating_sub(1)
+        )));
+    }
+    let count = count as usize;
+    let mut out =
+        chainstiff_core::alloc::try_filled("loads", n, rows * count, 0.0).map_err(to_py)?;
+    let (mut label, mut hw, mut signs, mut angles) = if first_mode {
+        (
+            chainstiff_core::alloc::try_filled("labels", n, rows, 0u8).map_err(to_py)?,
+            chainstiff_core::alloc::try_filled("half-waves", n, rows, 0u32).map_err(to_py)?,
+            chainstiff_core::alloc::try_filled("signs", n, rows * n, 0u8).map_err(to_py)?,
+            chainstiff_core::alloc::try_filled("mode angles", n, rows * n, 0.0).map_err(to_py)?,
+        )
+    } else {
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new())
+    };
+    let errs = py
+        .detach(|| {
+            let first = first_mode.then(|| FirstModes {
+                label: &mut label,
+                half_waves: &mut hw,
+                signs: &mut signs,
+                angles: &mut angles,
+            });
+            buckling::batch::with_threads(threads, || {
+                loads::buckling_loads(
+                    ls, ks, n, count, method, &mut out, first, policy, row_offset,
+                )
+            })
+        })
+        .map_err(to_py)?
+        .map_err(row_err)?;
+    let shape_err = |e: numpy::ndarray::ShapeError| invalid(format!("internal shape error: {e}"));
+    let loads_arr = Array2::from_shape_vec((rows, count), out)
+        .map_err(shape_err)?
+        .into_pyarray(py);
+    let errors = errors_list(py, &errs)?;
+    if first_mode {
+        let signs = Array2::from_shape_vec((rows, n), signs)
+            .map_err(shape_err)?
+            .into_pyarray(py);
+        let angles = Array2::from_shape_vec((rows, n), angles)
+            .map_err(shape_err)?
+            .into_pyarray(py);
+        (
+            loads_arr,
+            PyArray1::from_vec(py, label),
+            PyArray1::from_vec(py, hw),
+            signs,
+            angles,
+            errors,
+        )
+            .into_pyobject(py)
+    } else {
+        (
+            loads_arr,
+            py.None(),
+            py.None(),
+            py.None(),
+            py.None(),
+            errors,
+        )
+            .into_pyobject(py)
+    }
+}
+
+type Arr2<'py> = Bound<'py, PyArray2<f64>>;
+
+/// Curves of rows with a shared ``(m,)`` or per-row ``(B, m)`` sweep: the tuple of
+/// ``force_deflection_curves`` followed by ``ok`` (``(B,)`` bool: row computed) and the
+/// collected errors ``[(row, message)]``. Rows left out have NaN values and no events.
+#[pyfunction]
+#[pyo3(signature = (lengths, stiffness, initial_angles, dx_values, follow="stable", dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05, threads=None, on_invalid="raise", row_offset=0))]
+#[allow(clippy::too_many_arguments)]
+fn force_deflection_rows_at<'py>(
+    py: Python<'py>,
+    lengths: &Bound<'py, PyAny>,
+    stiffness: &Bound<'py, PyAny>,
+    initial_angles: Option<&Bound<'py, PyAny>>,
+    dx_values: &Bound<'py, PyAny>,
+    follow: &str,
+    dy: f64,
+    grid: Option<i64>,
+    span: f64,
+    quasi_ratio: f64,
+    quasi_window: f64,
+    threads: Option<i64>,
+    on_invalid: &str,
+    row_offset: usize,
+) -> PyResult<Bound<'py, PyTuple>> {
+    let follow = Follow::parse(follow).map_err(to_py)?;
+    let grid = match grid {
+        None => None,
+        Some(g) if g < 3 => return Err(invalid(format!("grid must be >= 3, got {g}"))),
+        Some(g) => Some(g as usize),
+    };
+    let opts = CurveOptions {
+        grid: GridOptions { grid, span },
+        quasi_ratio,
+        quasi_window,
+        ..CurveOptions::default()
+    };
+    let policy = policy_of(on_invalid)?;
+    let threads = threads_of(threads)?;
+    let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
+    let (ls, ks, b, n) = pair(&l, &k)?;
+    let q0 = match initial_angles {
+        Some(a) if !a.is_none() => Some(arr2(a, "initial_angles")?),
+        _ => None,
+    };
+    let q0s = match &q0 {
+        Some(a) if a.shape() != [b, n] => {
+            return Err(invalid(format!(
+                "initial_angles must have the shape of lengths ({b}, {n}), got {}",
+                shape_str(a.shape())
+            )))
+        }
+        Some(a) => Some(
+            a.as_slice()
+                .map_err(|_| invalid("initial_angles must be C-contiguous"))?,
+        ),
+        None => None,
+    };
+    let dx = arr2(dx_values, "dx_values")?;
+    let (drows, m) = (dx.shape()[0], dx.shape()[1]);
+    if drows != b && drows != 1 {
+        return Err(invalid(format!(
+            "dx_values must have shape (m,), (1, m) or ({b}, m), got {}",
+            shape_str(dx.shape())
+        )));
+    }
+    let per_row = drows == b && b != 1;
+    let dxs = dx
+        .as_slice()
+        .map_err(|_| invalid("dx_values must be C-contiguous"))?;
+    let (curves, errs) = py
+        .detach(|| {
+            buckling::batch::with_threads(threads, || {
+                force_deflection_rows(
+                    ls, ks, q0s, n, dxs, m, per_row, follow, dy, &opts, policy, row_offset,
+                )
+            })
+        })
+        .map_err(to_py)?
+        .map_err(row_err)?;
+    let point = |i: usize, j: usize| curves[i].as_ref().map(|c| &c.points[j]);
+    let grid2 = |f: &dyn Fn(&chainstiff_core::equilibrium::curve::CurvePoint) -> f64| -> Arr2<'py> {
+        Array2::from_shape_fn((b, m), |(i, j)| point(i, j).map_or(f64::NAN, f)).into_pyarray(py)
+    };
+    let dx_out = Array2::from_shape_fn((b, m), |(i, j)| match point(i, j) {
+        Some(p) => p.dx,
+        None => dxs[if per_row { i * m + j } else { j }],
+    })
+    .into_pyarray(py);
+    let angles = Array3::from_shape_fn((b, m, n), |(i, j, s)| {
+        point(i, j).map_or(f64::NAN, |p| p.q[s])
+    })
+    .into_pyarray(py);
+    let stable = Array2::from_shape_fn((b, m), |(i, j)| point(i, j).is_some_and(|p| p.stable))
+        .into_pyarray(py);
+    let labels: Vec<Vec<&str>> = (0..b)
+        .map(|i| {
+            (0..m)
+                .map(|j| point(i, j).map_or("", |p| p.label.as_str()))
+                .collect()
+        })
+        .collect();
+    let events = PyList::empty(py);
+    for c in &curves {
+        let evs = PyList::empty(py);
+        if let Some(c) = c {
+            for e in &c.events {
+                evs.append((
+                    e.kind.as_str(),
+                    e.index,
+                    e.dx,
+                    e.axial_load,
+                    e.stiffness_before,
+                    e.stiffness_after,
+                    PyArray1::from_slice(py, &e.q_before),
+                    PyArray1::from_slice(py, &e.q_after),
+                    e.label_before.as_str(),
+                    e.label_after.as_str(),
+                ))?;
+            }
+        }
+        events.append(evs)?;
+    }
+    let ok: Vec<bool> = curves.iter().map(|c| c.is_some()).collect();
+    (
+        dx_out,
+        grid2(&|x| x.dy),
+        grid2(&|x| x.f.x),
+        grid2(&|x| x.f.y),
+        grid2(&|x| x.energy),
+        angles,
+        grid2(&|x| x.stiffness),
+        stable,
+        labels,
+        events,
+        PyArray1::from_vec(py, ok),
+        errors_list(py, &errs)?,
+    )
+        .into_pyobject(py)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(critical_forces_at, m)?)?;
+    m.add_function(wrap_pyfunction!(buckling_loads, m)?)?;
+    m.add_function(wrap_pyfunction!(force_deflection_rows_at, m)?)?;
+    Ok(())
+}
