@@ -261,7 +261,9 @@ def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
                             initial_angles: Optional[npt.ArrayLike], dx_values: npt.ArrayLike,
                             follow: str = "stable", *,
                             dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
-                            quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> Curves:
+                            quasi_ratio: float = 5.0, quasi_window: float = 0.05,
+                            threads: Optional[int] = None, on_invalid: str = "raise",
+                            progress: bool = False, row_offset: int = 0) -> Curves:
     """Force-deflection curves of many chains on one sweep, in parallel (GIL released).
 
     Parameters
@@ -270,10 +272,14 @@ def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
         One chain per row.
     initial_angles : array_like, shape (B, n), or None
         Unloaded shapes (``None``: straight).
-    dx_values : array_like, shape (m,)
-        The common sweep (finite, strictly increasing).
+    dx_values : array_like, shape (m,) or (B, m)
+        The common sweep, or one per row (finite, strictly increasing).
     follow, dy, grid, span, quasi_ratio, quasi_window
         As in :func:`force_deflection`.
+    threads, on_invalid, progress, row_offset
+        As in :func:`critical_forces`: worker threads (the numbers do not depend on it), NaN
+        rows (no events, empty labels) for invalid input under ``on_invalid="nan"``, a tqdm
+        bar, and the global index of the first row in error messages.
 
     Returns
     -------
@@ -300,6 +306,13 @@ def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
     [4, 4]
     """
     f = _follow(follow)
+    if threads is not None or on_invalid != "raise" or progress or row_offset or np.ndim(dx_values) == 2:
+        from ._sweep import force_deflection_rows
+
+        return force_deflection_rows(lengths, stiffness, initial_angles, dx_values, f, _float("dy", dy),
+                                     _grid(grid), _float("span", span), _float("quasi_ratio", quasi_ratio),
+                                     _float("quasi_window", quasi_window), threads, on_invalid,
+                                     progress, row_offset)
     t = _core.force_deflection_curves(lengths, stiffness, initial_angles, dx_values, f,
                                       _float("dy", dy), _grid(grid), _float("span", span),
                                       _float("quasi_ratio", quasi_ratio),
