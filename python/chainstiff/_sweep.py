@@ -62,3 +62,455 @@ def force_deflection_rows(lengths: Any, stiffness: Any, initial_angles: Any, dx_
         stiffness=stiff, stable=stable, labels=tuple(tuple(lb) for lb in labels),
         events=tuple(events), follow=follow,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# The `chainstiff sweep` engine: columnar read (pyarrow CSV in blocks, or Parquet), batch
+# solve, columnar write through a temporary file renamed into place.
+
+_IO_HINT = 'the sweep reads and writes with pyarrow: pip install "chainstiff[io]" (or pyarrow)'
+
+
+def require_pyarrow() -> Any:
+    try:
+        import pyarrow
+    except ImportError:
+        raise ImportError(f"pyarrow is missing; {_IO_HINT}") from None
+    return pyarrow
+
+
+def record_lines(path: str, chunk: int = 1 << 26) -> np.ndarray:
+    """Physical line number (1-based) where each CSV record starts, header first.
+
+    A record ends at a newline outside double quotes (quote parity; an escaped ``""`` keeps
+    it); empty lines (``""`` or ``"\\r"``) are no records, as for pyarrow's reader, so record
+    ``i`` of the reader is ``out[i]`` whatever blank lines or quoted newlines precede it.
+    NumPy over ``chunk``-byte blocks: memory is one block plus 8 bytes a record.
+    """
+    parts: List[np.ndarray] = []
+    carry_end, carry_line, n_nl, parity, last = -1, 1, 0, 0, 0
+    offset = 0
+    with open(path, "rb") as fh:
+        while True:
+            raw = fh.read(chunk)
+            if not raw:
+                break
+            b = np.frombuffer(raw, dtype=np.uint8)
+            nl = np.flatnonzero(b == 10)
+            q = np.flatnonzero(b == 34)
+            par = (parity + np.searchsorted(q, nl)) % 2
+            ends = nl[par == 0]
+            ords = n_nl + np.flatnonzero(par == 0)
+            if len(ends):
+                g = ends + offset
+                prev = np.concatenate([[carry_end], g[:-1]])
+                start_line = np.concatenate([[carry_line], ords[:-1] + 2])
+                length = g - prev - 1
+                before = np.where(ends > 0, b[np.maximum(ends - 1, 0)], last)
+                blank = (length == 0) | ((length == 1) & (before == 13))
+                parts.append(start_line[~blank])
+                carry_end, carry_line = int(g[-1]), int(ords[-1]) + 2
+            n_nl += len(nl)
+            parity = (parity + len(q)) % 2
+            last = int(b[-1])
+            offset += len(b)
+    length = offset - carry_end - 1
+    if length > 1 or (length == 1 and last != 13):
+        parts.append(np.array([carry_line]))
+    return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, dtype=np.int64)
+
+
+def design_columns(names: List[str], lengths_cols: Optional[List[str]],
+                   stiffness_cols: Optional[List[str]]) -> Any:
+    """``(L columns, k columns, listed)``: explicit names, else ``L1..Ln`` / ``k1..kn``
+    (any case), else the ``lengths``/``stiffness`` list columns (``listed``)."""
+    if lengths_cols or stiffness_cols:
+        if not (lengths_cols and stiffness_cols):
+            raise ValueError("--lengths-columns and --stiffness-columns go together")
+        missing = [c for c in lengths_cols + stiffness_cols if c not in names]
+        if missing:
+            raise ValueError(f"no column {missing[0]!r} in the file (columns: {names})")
+        if len(lengths_cols) != len(stiffness_cols):
+            raise ValueError(f"{len(lengths_cols)} lengths columns but {len(stiffness_cols)} stiffness columns")
+        return lengths_cols, stiffness_cols, False
+
+    def numbered(letter: str) -> List[str]:
+        cols = [f for f in names if f[:1].lower() == letter and f[1:].isdigit()]
+        return sorted(cols, key=lambda f: int(f[1:]))
+
+    lcols, kcols = numbered("l"), numbered("k")
+    if lcols and kcols:
+        for cols in (lcols, kcols):
+            want = [f"{cols[0][0]}{j + 1}" for j in range(len(cols))]
+            if [c[0] + str(int(c[1:])) for c in cols] != want:
+                raise ValueError(f"columns {cols} are not numbered 1..{len(cols)}")
+        if len(lcols) != len(kcols):
+            raise ValueError(f"{len(lcols)} length columns but {len(kcols)} stiffness columns")
+        return lcols, kcols, False
+    if "lengths" in names and "stiffness" in names:
+        return ["lengths"], ["stiffness"], True
+    raise ValueError(f"expected columns L1..Ln and k1..kn, or 'lengths' and 'stiffness' "
+                     f"(';'-separated lists), or --lengths-columns/--stiffness-columns; got {names}")
+
+
+_CORE_INDEX = __import__("re").compile(r"\b(lengths|stiffness)\[(\d+)\]")
+
+
+def _floats_of(col: Any, name: str, errors: dict, lines: np.ndarray) -> np.ndarray:
+    """A pyarrow column as float64 with NaN for empty cells; a cell that is not a number is
+    an error of its row (``errors[row] = message``) and NaN."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if pa.types.is_floating(col.type) or pa.types.is_integer(col.type):
+        return np.asarray(pc.cast(col, pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64)
+    try:
+        return np.asarray(pc.cast(col, pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64)
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        pass
+    out = np.full(len(col), np.nan)
+    for i, v in enumerate(col.to_pylist()):
+        if v is None or (isinstance(v, str) and v.strip() == ""):
+            continue
+        try:
+            out[i] = float(v)
+        except (TypeError, ValueError):
+            errors.setdefault(i, f"column {name}: not a number: {v!r}")
+    return out
+
+
+def _list_rows(col: Any, name: str, errors: dict) -> List[List[float]]:
+    rows = []
+    for i, v in enumerate(col.to_pylist()):
+        vals: List[float] = []
+        if v is not None:
+            for j, t in enumerate(str(v).replace(",", ";").split(";")):
+                if t.strip() == "":
+                    continue
+                try:
+                    vals.append(float(t))
+                except ValueError:
+                    errors.setdefault(i, f"column {name}: entry {j + 1} is not a number: {t.strip()!r}")
+        rows.append(vals)
+    return rows
+
+
+def design_matrix(batch: Any, lcols: List[str], kcols: List[str], listed: bool,
+                  errors: dict) -> Any:
+    """``(L, K, n)``: ``(g, N)`` NaN-padded lengths and stiffnesses of a block and the links
+    of each row; a bad row gets ``errors[row]`` (an empty cell before a filled one, unequal
+    counts, fewer than 2 links, a non-number)."""
+    g = batch.num_rows
+    if listed:
+        lr = _list_rows(batch.column(lcols[0]), lcols[0], errors)
+        kr = _list_rows(batch.column(kcols[0]), kcols[0], errors)
+        N = max([len(r) for r in lr + kr] + [2])
+        L = np.full((g, N), np.nan)
+        K = np.full((g, N), np.nan)
+        nL = np.array([len(r) for r in lr], dtype=np.int64)
+        nK = np.array([len(r) for r in kr], dtype=np.int64)
+        for i, (a, b) in enumerate(zip(lr, kr)):
+            L[i, :len(a)] = a
+            K[i, :len(b)] = b
+        names = [lcols[0], kcols[0]]
+    else:
+        dummy = np.zeros(0, dtype=np.int64)
+        L = np.column_stack([_floats_of(batch.column(c), c, errors, dummy) for c in lcols])
+        K = np.column_stack([_floats_of(batch.column(c), c, errors, dummy) for c in kcols])
+        N = L.shape[1]
+        cols = np.arange(N)
+        nL = np.zeros(g, dtype=np.int64)
+        nK = np.zeros(g, dtype=np.int64)
+        for M, nn, names_ in ((L, nL, lcols), (K, nK, kcols)):
+            present = ~np.isnan(M)
+            # NaN from text "nan" is a value (the core rejects it), not an empty cell: only
+            # cells that were empty count as missing; _floats_of maps both to NaN, so a text
+            # NaN is caught below as an inner gap or by the core's finiteness check.
+            filled = present.any(axis=1)
+            nn[:] = np.where(filled, N - np.argmax(present[:, ::-1], axis=1), 0)
+            inner = ~present & (cols[None, :] < nn[:, None])
+            for i in np.flatnonzero(inner.any(axis=1)):
+                j = int(np.argmax(inner[i]))
+                errors.setdefault(int(i), f"column {names_[j]} is empty (or NaN) but a later one is filled "
+                                          f"(only trailing cells may be left empty)")
+        names = [lcols, kcols]
+    for i in np.flatnonzero(nL != nK):
+        errors.setdefault(int(i), f"{nL[i]} lengths but {nK[i]} stiffnesses")
+    for i in np.flatnonzero((nL == nK) & (nL < 2)):
+        errors.setdefault(int(i), f"a chain needs at least 2 links, got {nL[i]}")
+    del names
+    return L, K, nL
+
+
+def solve_block(L: np.ndarray, K: np.ndarray, n: np.ndarray, errors: dict, count: int,
+                modes: bool, angles: bool, method: str, threads: Optional[int],
+                lcols: List[str], kcols: List[str], listed: bool) -> dict:
+    """Loads (and the first mode) of the good rows of a block, grouped by chain length; the
+    failures of the solver (invalid values, no convergence) become row errors."""
+    g, N = L.shape
+    loads = np.full((g, count), np.nan)
+    label = np.full(g, "", dtype=object)
+    signs = np.full(g, "", dtype=object)
+    hw = np.zeros(g, dtype=np.int64)
+    q = np.full((g, N), np.nan) if angles else None
+    bad = np.zeros(g, dtype=bool)
+    if errors:
+        bad[list(errors)] = True
+    for nn in np.unique(n[~bad]):
+        rows = np.flatnonzero((n == nn) & ~bad)
+        nn = int(nn)
+        c = min(count, nn - 1)
+        r = _core.buckling_loads(np.ascontiguousarray(L[rows, :nn]), np.ascontiguousarray(K[rows, :nn]),
+                                 c, modes, threads, "collect", 0, method)
+        loads[rows, :c] = r[0]
+        if modes:
+            from ._buckling import _first_modes
+
+            lab, sg = _first_modes(r[1], r[3])
+            label[rows] = lab
+            signs[rows] = sg
+            hw[rows] = r[2]
+            if q is not None:
+                q[rows, :nn] = r[4]
+        for local, msg in r[5]:
+            i = int(rows[local])
+            m = _CORE_INDEX.search(msg)
+            if m and not listed:
+                col = (lcols if m.group(1) == "lengths" else kcols)[int(m.group(2))]
+                msg = f"column {col}: {msg}"
+            errors[i] = msg
+    return {"loads": loads, "label": label, "signs": signs, "half_waves": hw, "angles": q}
+
+
+def _is_parquet(path: str) -> bool:
+    return path.lower().endswith((".parquet", ".pq"))
+
+
+def read_blocks(path: str, block_bytes: int = 1 << 24) -> Any:
+    """``(names, iterator of (table, positions, skipped))`` over the designs file in blocks.
+
+    CSV (pyarrow's streaming reader: BOM, CRLF, quoted fields and quoted newlines, blank lines
+    skipped) or Parquet (by row group). Every cell is read as text for CSV (a bad cell is an
+    error of its row, not of the file), typed columns for Parquet. ``positions`` are the
+    0-based record indices of the table's rows; ``skipped`` lists ``(record, message)`` of
+    rows the CSV parser rejected (wrong field count).
+    """
+    pa = require_pyarrow()
+    if _is_parquet(path):
+        import pyarrow.parquet as pq
+
+        try:
+            f = pq.ParquetFile(path)
+        except (OSError, pa.ArrowInvalid) as e:
+            raise ValueError(f"cannot read {path}: {e}") from None
+        names = list(f.schema_arrow.names)
+
+        def gen_pq() -> Any:
+            start = 0
+            for b in f.iter_batches(batch_size=1 << 18):
+                t = pa.Table.from_batches([b])
+                yield t, np.arange(start, start + t.num_rows), []
+                start += t.num_rows
+        return names, gen_pq()
+
+    import pyarrow.csv as pcsv
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError as e:
+        raise ValueError(f"cannot read {path}: {e.strerror}") from None
+    text = head.decode("utf-8-sig", errors="replace").lstrip("\r\n")
+    first = next(iter(__import__("csv").reader([text.splitlines()[0] if text else ""])), [])
+    names = [c.strip() for c in first]
+    if not names or names == [""]:
+        raise ValueError(f"{path}: no header line")
+    skipped: List[Any] = []
+
+    def handler(row: Any) -> str:
+        skipped.append((int(row.number) - 2, f"expected {row.expected_columns} fields, "
+                                              f"got {row.actual_columns}"))
+        return "skip"
+
+    def gen_csv() -> Any:
+        try:
+            reader = pcsv.open_csv(
+                path,
+                read_options=pcsv.ReadOptions(use_threads=False, block_size=block_bytes),
+                parse_options=pcsv.ParseOptions(newlines_in_values=True, invalid_row_handler=handler),
+                convert_options=pcsv.ConvertOptions(column_types={c: pa.string() for c in first},
+                                                    null_values=[""], strings_can_be_null=True),
+            )
+        except (OSError, pa.ArrowInvalid) as e:
+            raise ValueError(f"cannot read {path}: {e}") from None
+        nxt = 0
+        pending: List[Any] = []
+        for b in reader:
+            t = pa.Table.from_batches([b])
+            pending.extend(skipped)
+            skipped.clear()
+            pending.sort()
+            g = t.num_rows
+            # the table's rows fill the next record indices that the parser did not reject
+            s = 0
+            while s < len(pending) and pending[s][0] < nxt + g + s:
+                s += 1
+            total = g + s
+            rej = {r: m for r, m in pending[:s]}
+            pending = pending[s:]
+            pos = np.array([r for r in range(nxt, nxt + total) if r not in rej], dtype=np.int64) \
+                if rej else np.arange(nxt, nxt + total)
+            yield t, pos, sorted(rej.items())
+            nxt += total
+        pending.extend(skipped)
+        if pending:
+            yield reader.schema.empty_table(), np.zeros(0, dtype=np.int64), sorted(pending)
+    return names, gen_csv()
+
+
+def check_output(out: Optional[str]) -> Optional[str]:
+    """Fails before any computing when ``out`` cannot be written: a missing directory, a
+    directory, an unwritable place. Returns the temporary path (same directory) that the
+    results go to until they are complete."""
+    import os
+    import tempfile
+
+    if out is None:
+        return None
+    if os.path.isdir(out):
+        raise ValueError(f"--out {out} is a directory")
+    d = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(d):
+        raise ValueError(f"--out {out}: directory {d} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(out) + ".", suffix=".part", dir=d)
+    except OSError as e:
+        raise ValueError(f"--out {out}: cannot write there: {e.strerror}") from None
+    os.close(fd)
+    return tmp
+
+
+def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int = 1,
+              modes: bool = True, angles: bool = False, threads: Optional[int] = None,
+              lengths_columns: Optional[List[str]] = None, stiffness_columns: Optional[List[str]] = None,
+              progress: bool = False, stderr: Any = None, stdout: Any = None,
+              block_bytes: int = 1 << 24) -> Any:
+    """The ``chainstiff sweep`` command: returns ``(rows, bad)``; writes the results to ``out``
+    (CSV, or Parquet for ``.parquet``/``.pq``; stdout CSV when None) through a temporary file
+    renamed into place once complete, and one line per bad row to ``stderr``."""
+    import os
+    import sys
+
+    pa = require_pyarrow()
+    stderr = stderr or sys.stderr
+    threads = _arrays.check_threads(threads)
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"--count must be an int >= 1, got {count!r}")
+    names, blocks = read_blocks(path, block_bytes)
+    lcols, kcols, listed = design_columns(names, lengths_columns, stiffness_columns)
+    parquet_in = _is_parquet(path)
+    lines = None if parquet_in else record_lines(path)[1:]  # data records (header first)
+    tmp = check_output(out)
+    writer: Any = None
+    sink: Any = None
+    rows_done = bad = 0
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=None if parquet_in else len(lines), unit="design", desc="sweep", file=stderr)
+    try:
+        for t, pos, rejected in blocks:
+            errors: dict = {}
+            L, K, n = design_matrix(t, lcols, kcols, listed, errors)
+            res = solve_block(L, K, n, errors, count, modes, angles, method, threads, lcols, kcols, listed)
+            # rows in file order: the parsed ones and those the parser rejected
+            total = len(pos) + len(rejected)
+            if rejected:
+                recs = np.sort(np.concatenate([pos, np.array([r for r, _ in rejected], dtype=np.int64)]))
+                where = np.searchsorted(recs, pos)
+                take = np.full(total, -1, dtype=np.int64)
+                take[where] = np.arange(len(pos))
+            else:
+                recs, take = pos, np.arange(total)
+            idx = pa.array(take, mask=take < 0)
+            cols = {c: t.column(c).take(idx) for c in t.column_names}
+
+            def spread(v: np.ndarray, fill: Any) -> np.ndarray:
+                o = np.full((total,) + v.shape[1:], fill, dtype=v.dtype)
+                o[take >= 0] = v
+                return o
+
+            msgs = np.full(total, "", dtype=object)
+            for i, m in errors.items():
+                msgs[np.flatnonzero(take == i)[0]] = m
+            for r, m in rejected:
+                msgs[np.searchsorted(recs, r)] = m
+            where_line = lines[recs] if lines is not None else recs
+            cols["line" if lines is not None else "row"] = pa.array(where_line, pa.int64())
+            nn = spread(np.where(np.isin(np.arange(len(pos)), list(errors)), 0, n), 0)
+            cols["n"] = pa.array(nn, pa.int64())
+            ld = spread(res["loads"], np.nan)
+            cols["critical_force"] = pa.array(ld[:, 0], pa.float64(), mask=np.isnan(ld[:, 0]))
+            for j in range(1, count):
+                cols[f"load{j + 1}"] = pa.array(ld[:, j], pa.float64(), mask=np.isnan(ld[:, j]))
+            if modes:
+                cols["label"] = pa.array(spread(res["label"], ""), pa.string())
+                cols["signs"] = pa.array(spread(res["signs"], ""), pa.string())
+                hw = spread(res["half_waves"], 0)
+                cols["half_waves"] = pa.array(hw, pa.int64(), mask=hw == 0)
+                if res["angles"] is not None:
+                    qa = spread(res["angles"], np.nan)
+                    for j in range(qa.shape[1]):
+                        cols[f"q{j + 1}"] = pa.array(qa[:, j], pa.float64(), mask=np.isnan(qa[:, j]))
+            cols["error"] = pa.array(msgs, pa.string())
+            table = pa.table(cols)
+            for i in np.flatnonzero(msgs != ""):
+                where = f"{path}:{where_line[i]}" if lines is not None else f"{path}: row {where_line[i]}"
+                print(f"{where}: {msgs[i]}", file=stderr)
+            bad += int((msgs != "").sum())
+            rows_done += total
+            if writer is None:
+                schema = table.schema
+                writer, sink = _open_writer(out, tmp, schema, stdout)
+            writer.write_table(table.cast(schema))
+            if bar is not None:
+                bar.update(total)
+        if writer is None:
+            raise ValueError(f"{path}: no designs")
+        writer.close()
+        writer = None
+        if sink is not None and sink is not True:
+            sink.close()
+        if tmp is not None and out is not None:
+            os.replace(tmp, out)
+            tmp = None
+    finally:
+        if bar is not None:
+            bar.close()
+        if writer is not None:
+            try:
+                writer.close()
+            except Exception:  # noqa: BLE001 - the original error matters, not this one
+                pass
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+    return rows_done, bad
+
+
+def _open_writer(out: Optional[str], tmp: Optional[str], schema: Any, stdout: Any) -> Any:
+    import sys
+
+    import pyarrow.csv as pcsv
+
+    if out is not None and _is_parquet(out):
+        import pyarrow.parquet as pq
+
+        w = pq.ParquetWriter(tmp, schema)
+        sink = True
+    else:
+        sink = open(tmp, "wb") if tmp is not None else (stdout or sys.stdout).buffer
+        w = pcsv.CSVWriter(sink, schema, write_options=pcsv.WriteOptions(quoting_style="needed"))
+        if tmp is None:
+            sink = None
+    return w, sink

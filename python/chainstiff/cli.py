@@ -183,93 +183,33 @@ def cmd_curve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_designs(path: str) -> List[Dict[str, Any]]:
-    """Reads a design table: columns L1..Ln and k1..kn (shorter chains leave cells empty),
-    or two columns ``lengths`` and ``stiffness`` holding ``;``-separated lists."""
-    try:
-        fh = open(path, newline="", encoding="utf-8")
-    except OSError as e:
-        raise CliError(f"cannot read {path}: {e.strerror}") from None
-    with fh:
-        reader = csv.DictReader(fh)
-        fields = [f.strip() for f in (reader.fieldnames or [])]
-        lcols = sorted((f for f in fields if f[:1] in "Ll" and f[1:].isdigit()), key=lambda f: int(f[1:]))
-        kcols = sorted((f for f in fields if f[:1] in "Kk" and f[1:].isdigit()), key=lambda f: int(f[1:]))
-        listed = "lengths" in fields and "stiffness" in fields
-        if not listed and not (lcols and kcols):
-            raise CliError(
-                f"{path}: expected columns L1..Ln and k1..kn, or 'lengths' and 'stiffness' "
-                f"(';'-separated lists); got {fields}"
-            )
-        designs = []
-        for line, raw in enumerate(reader, start=2):
-            row = {k.strip(): (v or "").strip() for k, v in raw.items() if k is not None}
-            try:
-                if listed:
-                    lengths = _floats(row["lengths"], "lengths")
-                    stiffness = _floats(row["stiffness"], "stiffness")
-                else:
-                    lengths = [float(row[c]) for c in lcols if row.get(c, "") != ""]
-                    stiffness = [float(row[c]) for c in kcols if row.get(c, "") != ""]
-                designs.append({"line": line, "lengths": lengths, "stiffness": stiffness, "error": None})
-            except (ValueError, CliError) as e:
-                designs.append({"line": line, "lengths": [], "stiffness": [], "error": f"not a number: {e}"})
-    return designs
+def _read_designs(path: str) -> Any:
+    """The designs file as ``(column names, blocks)``: CSV or Parquet, read in blocks by
+    pyarrow (see :func:`chainstiff._sweep.read_blocks`). Columns L1..Ln and k1..kn (a
+    shorter chain leaves its trailing cells empty), or ``lengths`` and ``stiffness`` holding
+    ``;``-separated lists."""
+    from ._sweep import read_blocks
+
+    return read_blocks(path)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    import chainstiff as cs
+    from ._sweep import run_sweep
 
-    designs = _read_designs(args.designs)
-    if not designs:
-        raise CliError(f"{args.designs}: no designs")
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        tqdm = None
-    nmax = max((len(d["lengths"]) for d in designs), default=0)
-    it: Any = designs
-    if tqdm is not None and not args.no_progress:
-        it = tqdm(designs, desc="designs", unit="design", file=sys.stderr)
-    bad = 0
-    out_rows = []
-    for d in it:
-        row: Dict[str, Any] = {"line": d["line"], "n": len(d["lengths"])}
-        err = d["error"]
-        if err is None:
-            try:
-                chain = cs.Chain(d["lengths"], d["stiffness"])
-                a = cs.buckling_modes(chain, method=args.method, count=1)
-                m = a.modes[0]
-                row.update(
-                    critical_force=f"{a.critical_force:.12g}", label=m.label, signs=m.signs,
-                    half_waves=m.half_waves,
-                )
-                for j in range(nmax):
-                    row[f"q{j + 1}"] = f"{m.angles[j]:.8g}" if j < chain.n else ""
-            except ValueError as e:
-                err = str(e)
-        if err is not None:
-            bad += 1
-            row["error"] = err
-            print(f"{args.designs}:{d['line']}: {err}", file=sys.stderr)
-        out_rows.append(row)
-    fields = ["line", "n", "critical_force", "label", "signs", "half_waves"]
-    fields += [f"q{j + 1}" for j in range(nmax)] + ["error"]
-    fh = open(args.out, "w", newline="", encoding="utf-8") if args.out else sys.stdout
-    try:
-        w = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n")
-        w.writeheader()
-        w.writerows(out_rows)
-    finally:
-        if fh is not sys.stdout:
-            fh.close()
+    def cols(text: Optional[str]) -> Optional[List[str]]:
+        return [c.strip() for c in text.split(",") if c.strip()] if text else None
+
+    rows, bad = run_sweep(
+        args.designs, args.out, method=args.method, count=args.count, modes=not args.no_modes,
+        angles=args.angles, threads=args.threads, lengths_columns=cols(args.lengths_columns),
+        stiffness_columns=cols(args.stiffness_columns), progress=not args.no_progress,
+    )
     print(
-        f"{len(designs) - bad} designs computed, {bad} bad rows"
+        f"{rows - bad} designs computed, {bad} bad rows"
         + (f"; results in {args.out}" if args.out else ""),
         file=sys.stderr,
     )
-    return 0
+    return 1 if bad else 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -284,9 +224,11 @@ EPILOG = {
     "modes": "example:\n  chainstiff modes --lengths 1,1,1,1 --stiffness 1 --method paper",
     "curve": "example:\n  chainstiff curve --lengths 1,1,1,1 --stiffness 1 "
     "--initial-angles -0.2417,0.6821,-0.7958,0.5170 --dx-max 1.2 --points 121 --plot z.png",
-    "sweep": "example:\n  chainstiff sweep designs.csv --out results.csv\n\n"
+    "sweep": "example:\n  chainstiff sweep designs.csv --out results.csv\n"
+    "  chainstiff sweep designs.parquet --out results.parquet --count 2\n\n"
     "designs.csv has a header with columns L1..Ln and k1..kn (a shorter chain leaves its\n"
-    "trailing cells empty), or columns 'lengths' and 'stiffness' with ';'-separated lists.",
+    "trailing cells empty), or columns 'lengths' and 'stiffness' with ';'-separated lists.\n"
+    "Every input column is kept in the output. Exit status 1 when any row failed.",
     "demo": "example:\n  chainstiff demo --out ./chainstiff-demo",
 }
 
@@ -328,9 +270,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("sweep", help="critical force and first mode of many designs from a CSV",
                        epilog=EPILOG["sweep"], formatter_class=fmt)
-    s.add_argument("designs", help="CSV file, one design per row")
-    s.add_argument("--out", default=None, help="results CSV (default: stdout)")
+    s.add_argument("designs", help="CSV or Parquet (.parquet, .pq) file, one design per row")
+    s.add_argument("--out", default=None, help="results file: CSV, or Parquet for .parquet/.pq (default: CSV on stdout)")
     s.add_argument("--method", default="auto", choices=methods)
+    s.add_argument("--count", type=int, default=1, help="loads per design (columns load2.. beyond the first)")
+    s.add_argument("--threads", type=int, default=None, help="worker threads (default: every core)")
+    s.add_argument("--no-modes", action="store_true", help="loads only: no first-mode label, signs, half-waves")
+    s.add_argument("--angles", action="store_true", help="also the first mode's joint angles q1..qn")
+    s.add_argument("--lengths-columns", default=None, help="comma-separated names of the length columns")
+    s.add_argument("--stiffness-columns", default=None, help="comma-separated names of the stiffness columns")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_sweep)
 
