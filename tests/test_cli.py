@@ -82,7 +82,7 @@ def test_sweep_reports_bad_rows_and_computes_the_rest(tmp_path, capsys):
     designs.write_text("L1,L2,L3,k1,k2,k3\n1,1,1,0,1,1\n1,-1,1,1,1,1\n2,2,,0,4,\n1,1,1,1,1,x\n")
     out = tmp_path / "out.csv"
     code, _, err = run(capsys, "sweep", str(designs), "--out", str(out), "--no-progress")
-    assert code == 0
+    assert code == 1  # some rows failed
     rows = list(csv.DictReader(out.read_text().splitlines()))
     assert len(rows) == 4
     assert float(rows[0]["critical_force"]) == pytest.approx(1.0, rel=1e-10)

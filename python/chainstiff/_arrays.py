@@ -22,7 +22,7 @@ __all__ = ["Rows", "as_rows", "check_threads", "check_row_offset", "shape_like",
 def is_pandas(obj: Any) -> bool:
     """A pandas DataFrame or Series (without importing pandas)."""
     mod = type(obj).__module__
-    return mod.startswith("pandas.") and hasattr(obj, "index") and hasattr(obj, "to_numpy")
+    return (mod == "pandas" or mod.startswith("pandas.")) and hasattr(obj, "index") and hasattr(obj, "to_numpy")
 
 
 def _to_float(obj: Any, name: str) -> np.ndarray:
