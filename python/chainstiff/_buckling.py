@@ -11,7 +11,7 @@ from typing import Optional
 import numpy as np
 
 from . import _arrays, _core
-from ._core import Chain, InvalidInputError
+from ._core import Chain
 from ._results import BucklingAnalysis, Mode
 
 __all__ = ["critical_force", "buckling_modes", "critical_forces", "buckling_loads"]

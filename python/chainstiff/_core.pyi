@@ -83,3 +83,37 @@ def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
                             dy: float = 0.0, grid: Optional[int] = None, span: float = ...,
                             quasi_ratio: float = 5.0,
                             quasi_window: float = 0.05) -> _CurveTuple: ...
+
+# sweep kernels (rust/py/src/sweep.rs)
+def critical_forces_at(
+    lengths: npt.ArrayLike,
+    stiffness: npt.ArrayLike,
+    threads: Optional[int] = None,
+    on_invalid: str = "raise",
+    row_offset: int = 0,
+) -> npt.NDArray[np.float64]: ...
+def buckling_loads(
+    lengths: npt.ArrayLike,
+    stiffness: npt.ArrayLike,
+    count: int = 1,
+    first_mode: bool = False,
+    threads: Optional[int] = None,
+    on_invalid: str = "raise",
+    row_offset: int = 0,
+    method: str = "banded",
+) -> Tuple[Any, Any, Any, Any, Any, List[Tuple[int, str]]]: ...
+def force_deflection_rows_at(
+    lengths: npt.ArrayLike,
+    stiffness: npt.ArrayLike,
+    initial_angles: Optional[npt.ArrayLike],
+    dx_values: npt.ArrayLike,
+    follow: str = "stable",
+    dy: float = 0.0,
+    grid: Optional[int] = None,
+    span: float = ...,
+    quasi_ratio: float = 5.0,
+    quasi_window: float = 0.05,
+    threads: Optional[int] = None,
+    on_invalid: str = "raise",
+    row_offset: int = 0,
+) -> Tuple[Any, ...]: ...

@@ -204,7 +204,7 @@ def design_matrix(batch: Any, lcols: List[str], kcols: List[str], listed: bool,
     if listed:
         lr = _list_rows(batch.column(lcols[0]), lcols[0], errors)
         kr = _list_rows(batch.column(kcols[0]), kcols[0], errors)
-        N = max([len(r) for r in lr + kr] + [2])
+        N = int(max([len(r) for r in lr + kr] + [2]))
         L = np.full((g, N), np.nan)
         K = np.full((g, N), np.nan)
         nL = np.array([len(r) for r in lr], dtype=np.int64)
@@ -212,33 +212,29 @@ def design_matrix(batch: Any, lcols: List[str], kcols: List[str], listed: bool,
         for i, (a, b) in enumerate(zip(lr, kr)):
             L[i, :len(a)] = a
             K[i, :len(b)] = b
-        names = [lcols[0], kcols[0]]
     else:
         dummy = np.zeros(0, dtype=np.int64)
         L = np.column_stack([_floats_of(batch.column(c), c, errors, dummy) for c in lcols])
         K = np.column_stack([_floats_of(batch.column(c), c, errors, dummy) for c in kcols])
-        N = L.shape[1]
+        N = int(L.shape[1])
         cols = np.arange(N)
         nL = np.zeros(g, dtype=np.int64)
         nK = np.zeros(g, dtype=np.int64)
         for M, nn, names_ in ((L, nL, lcols), (K, nK, kcols)):
             present = ~np.isnan(M)
-            # NaN from text "nan" is a value (the core rejects it), not an empty cell: only
-            # cells that were empty count as missing; _floats_of maps both to NaN, so a text
-            # NaN is caught below as an inner gap or by the core's finiteness check.
+            # empty cells and a text "nan" both read as NaN: either one before a filled cell is
+            # an inner gap (an error), after the last filled one it shortens the chain
             filled = present.any(axis=1)
             nn[:] = np.where(filled, N - np.argmax(present[:, ::-1], axis=1), 0)
             inner = ~present & (cols[None, :] < nn[:, None])
-            for i in np.flatnonzero(inner.any(axis=1)):
-                j = int(np.argmax(inner[i]))
-                errors.setdefault(int(i), f"column {names_[j]} is empty (or NaN) but a later one is filled "
+            for r in np.flatnonzero(inner.any(axis=1)):
+                j = int(np.argmax(inner[r]))
+                errors.setdefault(int(r), f"column {names_[j]} is empty (or NaN) but a later one is filled "
                                           f"(only trailing cells may be left empty)")
-        names = [lcols, kcols]
-    for i in np.flatnonzero(nL != nK):
-        errors.setdefault(int(i), f"{nL[i]} lengths but {nK[i]} stiffnesses")
-    for i in np.flatnonzero((nL == nK) & (nL < 2)):
-        errors.setdefault(int(i), f"a chain needs at least 2 links, got {nL[i]}")
-    del names
+    for r in np.flatnonzero(nL != nK):
+        errors.setdefault(int(r), f"{nL[r]} lengths but {nK[r]} stiffnesses")
+    for r in np.flatnonzero((nL == nK) & (nL < 2)):
+        errors.setdefault(int(r), f"a chain needs at least 2 links, got {nL[r]}")
     return L, K, nL
 
 
@@ -321,7 +317,7 @@ def read_blocks(path: str, block_bytes: int = 1 << 24) -> Any:
     except OSError as e:
         raise ValueError(f"cannot read {path}: {e.strerror}") from None
     text = head.decode("utf-8-sig", errors="replace").lstrip("\r\n")
-    first = next(iter(__import__("csv").reader([text.splitlines()[0] if text else ""])), [])
+    first: List[str] = next(iter(__import__("csv").reader([text.splitlines()[0] if text else ""])), [])
     names = [c.strip() for c in first]
     if not names or names == [""]:
         raise ValueError(f"{path}: no header line")
@@ -418,7 +414,7 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=None if parquet_in else len(lines), unit="design", desc="sweep", file=stderr)
+        bar = tqdm(total=None if lines is None else len(lines), unit="design", desc="sweep", file=stderr)
     try:
         for t, pos, rejected in blocks:
             errors: dict = {}
@@ -436,7 +432,7 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
             idx = pa.array(take, mask=take < 0)
             cols = {c: t.column(c).take(idx) for c in t.column_names}
 
-            def spread(v: np.ndarray, fill: Any) -> np.ndarray:
+            def spread(v: np.ndarray, fill: Any, take: np.ndarray = take, total: int = total) -> np.ndarray:
                 o = np.full((total,) + v.shape[1:], fill, dtype=v.dtype)
                 o[take >= 0] = v
                 return o
@@ -507,7 +503,7 @@ def _open_writer(out: Optional[str], tmp: Optional[str], schema: Any, stdout: An
         import pyarrow.parquet as pq
 
         w = pq.ParquetWriter(tmp, schema)
-        sink = True
+        sink: Any = True
     else:
         sink = open(tmp, "wb") if tmp is not None else (stdout or sys.stdout).buffer
         w = pcsv.CSVWriter(sink, schema, write_options=pcsv.WriteOptions(quoting_style="needed"))

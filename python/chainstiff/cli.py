@@ -271,7 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sweep", help="critical force and first mode of many designs from a CSV",
                        epilog=EPILOG["sweep"], formatter_class=fmt)
     s.add_argument("designs", help="CSV or Parquet (.parquet, .pq) file, one design per row")
-    s.add_argument("--out", default=None, help="results file: CSV, or Parquet for .parquet/.pq (default: CSV on stdout)")
+    s.add_argument("--out", default=None,
+                   help="results file: CSV, or Parquet for .parquet/.pq (default: CSV on stdout)")
     s.add_argument("--method", default="auto", choices=methods)
     s.add_argument("--count", type=int, default=1, help="loads per design (columns load2.. beyond the first)")
     s.add_argument("--threads", type=int, default=None, help="worker threads (default: every core)")

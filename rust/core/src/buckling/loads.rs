@@ -142,7 +142,7 @@ pub fn buckling_loads(
     first_row: usize,
 ) -> std::result::Result<Vec<RowError>, RowError> {
     let whole = |error: Error| RowError { row: None, error };
-    let rows = if count == 0 { 0 } else { loads.len() / count };
+    let rows = loads.len().checked_div(count).unwrap_or(0);
     if n < 2 {
         return Err(whole(Error::invalid(
             "lengths",
