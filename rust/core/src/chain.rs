@@ -160,11 +160,15 @@ impl Chain {
                 format!("must be finite and > 0, got {stiffness}"),
             ));
         }
-        let mut k = vec![stiffness; n];
+        // Checked allocations: a chain too large for memory is an error, not an abort.
+        let what = "the chain's lengths, stiffnesses and angles";
+        let mut k = crate::alloc::try_filled(what, n, n, stiffness)?;
         if passive_base {
             k[0] = 0.0;
         }
-        Chain::new(vec![length; n], k, None)
+        let l = crate::alloc::try_filled(what, n, n, length)?;
+        let q0 = crate::alloc::try_filled(what, n, n, 0.0)?;
+        Chain::new(l, k, Some(q0))
     }
 
     /// Number of links (= number of joints).

@@ -8,7 +8,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::chain::PyChain;
-use crate::convert::{arr2, shape_str};
+use crate::convert::{arr2, check_bytes, opt_int_arg, shape_str};
+use crate::pool;
+use crate::run::{self, Work};
 use crate::errors::{invalid, to_py};
 
 fn chain_of<'a>(obj: &'a Bound<'_, PyAny>) -> PyResult<&'a Bound<'a, PyChain>> {
@@ -40,6 +42,19 @@ fn mode_dict<'py>(py: Python<'py>, m: &Mode) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
+/// Estimated cost (ns) of a buckling solve: O(n) per mode for the banded solver, O(n^3) for
+/// the dense pencil and the paper's algorithm (only the run mode depends on it).
+fn buckling_cost(n: usize, method: Method, modes: usize) -> f64 {
+    let n = n as f64;
+    let cubic = n * n * n;
+    match method {
+        Method::Paper | Method::Dense => cubic,
+        Method::Banded => 20.0 * n * modes as f64,
+        Method::Auto if modes > 1 => cubic.max(20.0 * n * modes as f64),
+        Method::Auto => 20.0 * n,
+    }
+}
+
 /// Critical force of a straight chain (float). See ``chainstiff.critical_force``.
 #[pyfunction]
 #[pyo3(signature = (chain, method="auto"))]
@@ -47,12 +62,15 @@ fn critical_force(py: Python<'_>, chain: &Bound<'_, PyAny>, method: &str) -> PyR
     let c = chain_of(chain)?;
     let m = method_of(method)?;
     let inner = &c.get().inner;
-    // Small chains are cheaper than a GIL release.
-    if inner.n() <= 64 {
-        return buckling::critical_force(inner, m).map_err(to_py);
+    match Work::from_cost_ns(buckling_cost(inner.n(), m, 1)) {
+        // Small chains are cheaper than a GIL release.
+        Work::Inline => buckling::critical_force(inner, m).map_err(to_py),
+        work => {
+            let owned = inner.clone();
+            run::owned(py, work, None, move || buckling::critical_force(&owned, m))?
+                .map_err(to_py)
+        }
     }
-    py.detach(|| buckling::critical_force(inner, m))
-        .map_err(to_py)
 }
 
 /// Buckling modes as ``(critical_force, [mode dicts], eigenvalues or None, method)``.
@@ -62,11 +80,11 @@ fn buckling_modes<'py>(
     py: Python<'py>,
     chain: &Bound<'py, PyAny>,
     method: &str,
-    count: Option<i64>,
+    count: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let c = chain_of(chain)?;
     let m = method_of(method)?;
-    let count = match count {
+    let count = match opt_int_arg(count, "count")? {
         None => None,
         Some(v) if v < 1 => {
             return Err(invalid(format!(
@@ -76,10 +94,24 @@ fn buckling_modes<'py>(
         }
         Some(v) => Some(v as usize),
     };
-    let inner = &c.get().inner;
-    let a = py
-        .detach(|| buckling::buckling_modes(inner, m, count))
-        .map_err(to_py)?;
+    let inner = c.get().inner.clone();
+    let modes = count.unwrap_or(inner.n().saturating_sub(1));
+    // The mode shapes (n + 1 floats each) are held by the core and again by the returned
+    // arrays: refuse up front what cannot fit rather than fail (or abort) half-way.
+    // (With count=None the core decides how many modes it returns, and checks.)
+    if let Some(c) = count {
+        let c = c.min(inner.n().saturating_sub(1)) as u128;
+        check_bytes(
+            "the mode shapes (pass a smaller count=)",
+            inner.n(),
+            2 * c * (inner.n() as u128 + 8) * 8,
+        )?;
+    }
+    let work = Work::from_cost_ns(buckling_cost(inner.n(), m, modes));
+    let a = run::owned(py, work, None, move || {
+        buckling::buckling_modes(&inner, m, count)
+    })?
+    .map_err(to_py)?;
     let out = PyDict::new(py);
     out.set_item("critical_force", a.critical_force)?;
     let modes = PyList::empty(py);
@@ -107,22 +139,25 @@ fn row_err(e: RowError) -> PyErr {
 /// Critical forces of the rows of ``lengths`` and ``stiffness`` (2-D float arrays of the
 /// same shape ``(B, n)``), rows ``start..stop``, into a new ``(stop - start,)`` array.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=0, stop=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=None, stop=None))]
 fn critical_forces<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
-    threads: Option<i64>,
+    threads: Option<&Bound<'py, PyAny>>,
     on_invalid: &str,
-    start: usize,
-    stop: Option<usize>,
+    start: Option<&Bound<'py, PyAny>>,
+    stop: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
-    let threads = match threads {
-        None => None,
-        Some(t) if t >= 1 => Some(t as usize),
-        Some(t) => return Err(invalid(format!("threads must be >= 1 or None, got {t}"))),
-    };
+    let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
+    let start = opt_int_arg(start, "start")?.unwrap_or(0);
+    let stop = opt_int_arg(stop, "stop")?;
+    if start < 0 || stop.is_some_and(|s| s < 0) {
+        return Err(invalid(format!(
+            "start and stop must be >= 0, got start={start}, stop={stop:?}"
+        )));
+    }
     let l = arr2(lengths, "lengths")?;
     let k = arr2(stiffness, "stiffness")?;
     if l.shape() != k.shape() {
@@ -133,8 +168,9 @@ fn critical_forces<'py>(
         )));
     }
     let (rows, n) = (l.shape()[0], l.shape()[1]);
-    let stop = stop.unwrap_or(rows).min(rows);
-    let start = start.min(stop);
+    let clamp = |v: i64| usize::try_from(v).map_or(rows, |v| v.min(rows));
+    let stop = stop.map_or(rows, clamp);
+    let start = clamp(start).min(stop);
     let lv = l.as_array();
     let kv = k.as_array();
     let (ls, ks) = match (lv.as_slice(), kv.as_slice()) {
@@ -143,12 +179,16 @@ fn critical_forces<'py>(
     };
     let (ls, ks) = (&ls[start * n..stop * n], &ks[start * n..stop * n]);
     let mut out = vec![0.0; stop - start];
-    let res = py.detach(|| {
-        buckling::batch::with_threads(threads, || {
-            buckling::critical_forces(ls, ks, n, &mut out, oi, start)
-        })
-    });
-    res.map_err(to_py)?.map_err(row_err)?;
+    // Always on the pool (the batch is parallel), interruptible when long: the loop polls
+    // the token between rows.
+    let work = match Work::from_cost_ns(20.0 * ls.len() as f64 + 1e3) {
+        Work::Inline => Work::Short,
+        w => w,
+    };
+    let res = run::borrowed(py, work, threads, || {
+        buckling::critical_forces(ls, ks, n, &mut out, oi, start)
+    })?;
+    res.map_err(row_err)?;
     let arr = PyArray1::from_vec(py, out);
     Ok(arr)
 }

@@ -4,7 +4,7 @@ use chainstiff_core::Chain;
 use numpy::PyArray1;
 use pyo3::prelude::*;
 
-use crate::convert::{ro_array, vec1};
+use crate::convert::{check_bytes, int_arg, ro_array, vec1};
 use crate::errors::to_py;
 
 /// A planar serial chain of ``n >= 2`` rigid links joined by elastic revolute joints.
@@ -48,12 +48,38 @@ fn fmt_list(v: &[f64]) -> String {
     }
 }
 
+/// A float with 6 significant digits, like Python's `format(x, ".6g")` (so `1e-07` is not
+/// printed as 0): fixed notation for exponents -4..5, scientific otherwise, trailing zeros
+/// dropped.
 struct Fmt(f64);
 impl std::fmt::Display for Fmt {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let s = format!("{:.6}", self.0);
-        let s = s.trim_end_matches('0').trim_end_matches('.');
-        write!(f, "{}", if s == "-0" { "0" } else { s })
+        let x = self.0;
+        if x == 0.0 {
+            return f.write_str("0");
+        }
+        if !x.is_finite() {
+            return write!(f, "{x}");
+        }
+        const DIGITS: i32 = 6;
+        // Round to DIGITS significant digits first, then read the exponent off the result
+        // (9.999995 rounds to 1.00000e1).
+        let sci = format!("{:.*e}", (DIGITS - 1) as usize, x);
+        let (mant, exp) = sci.split_once('e').unwrap_or((sci.as_str(), "0"));
+        let exp: i32 = exp.parse().unwrap_or(0);
+        let trim = |s: &str| -> String {
+            if s.contains('.') {
+                s.trim_end_matches('0').trim_end_matches('.').to_string()
+            } else {
+                s.to_string()
+            }
+        };
+        if (-4..DIGITS).contains(&exp) {
+            let decimals = (DIGITS - 1 - exp).max(0) as usize;
+            f.write_str(&trim(&format!("{x:.decimals$}")))
+        } else {
+            write!(f, "{}e{}{:02}", trim(mant), if exp < 0 { '-' } else { '+' }, exp.abs())
+        }
     }
 }
 
@@ -94,12 +120,25 @@ impl PyChain {
     /// array([0., 1., 1.])
     #[staticmethod]
     #[pyo3(signature = (n, length=1.0, stiffness=1.0, passive_base=false))]
-    fn uniform(n: i64, length: f64, stiffness: f64, passive_base: bool) -> PyResult<Self> {
+    fn uniform(
+        n: &Bound<'_, PyAny>,
+        length: f64,
+        stiffness: f64,
+        passive_base: bool,
+    ) -> PyResult<Self> {
+        let n = int_arg(n, "n")?;
         if n < 2 {
             return Err(crate::errors::invalid(format!("n must be >= 2, got {n}")));
         }
+        let n = usize::try_from(n).map_err(|_| crate::errors::invalid("n is too large"))?;
+        // Three arrays of n floats (lengths, stiffnesses, initial angles).
+        check_bytes(
+            "the lengths, stiffnesses and angles",
+            n,
+            3 * (n as u128) * 8,
+        )?;
         Ok(PyChain {
-            inner: Chain::uniform(n as usize, length, stiffness, passive_base).map_err(to_py)?,
+            inner: Chain::uniform(n, length, stiffness, passive_base).map_err(to_py)?,
         })
     }
 
@@ -155,7 +194,8 @@ impl PyChain {
             .chain(self.inner.stiffness())
             .chain(self.inner.initial_angles())
         {
-            v.to_bits().hash(&mut h);
+            // `+ 0.0` maps -0.0 to 0.0: equal chains (eq compares values) hash alike.
+            (v + 0.0).to_bits().hash(&mut h);
         }
         h.finish()
     }

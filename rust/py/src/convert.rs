@@ -1,19 +1,73 @@
-//! Array-like -> Rust conversions with errors that name the argument.
+//! Array-like and integer conversions with errors that name the argument, and the size check
+//! of buffers a call is about to allocate.
 
+use chainstiff_core::Error;
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyOverflowError, PyTypeError};
 use pyo3::prelude::*;
-use pyo3::types::PyAnyMethods;
+use pyo3::types::{PyAnyMethods, PyBool};
 
-use crate::errors::invalid;
+use crate::errors::{invalid, to_py};
 
-/// `numpy.asarray(obj, dtype=float64)` with a clear error naming `name`.
+fn repr(obj: &Bound<'_, PyAny>) -> String {
+    obj.repr()
+        .map(|r| r.to_string())
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// Rejects arrays whose values are not real numbers (complex, bool, strings, dates, times,
+/// objects that are not all real numbers): `numpy.asarray(x, float64)` would silently drop an
+/// imaginary part, turn dates into nanosecond counts and parse strings.
+fn check_dtype(arr: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
+    let dtype = arr.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    match kind.as_str() {
+        "f" | "i" | "u" => Ok(()),
+        "O" => {
+            // Object arrays (e.g. lists mixing Fractions and floats) are accepted when every
+            // entry is a real number and not a bool.
+            let numbers = arr.py().import("numbers")?.getattr("Real")?;
+            for (i, v) in arr.call_method0("ravel")?.try_iter()?.enumerate() {
+                let v = v?;
+                if v.is_instance_of::<PyBool>() || !v.is_instance(&numbers)? {
+                    return Err(invalid(format!(
+                        "{name} must be an array of real numbers, got {} at flat index {i}",
+                        repr(&v)
+                    )));
+                }
+            }
+            Ok(())
+        }
+        _ => {
+            let what = match kind.as_str() {
+                "c" => "complex numbers",
+                "b" => "booleans",
+                "M" => "dates (datetime64)",
+                "m" => "time spans (timedelta64)",
+                "U" | "S" => "strings",
+                _ => "values that are not numbers",
+            };
+            Err(invalid(format!(
+                "{name} must be an array of real numbers, got {what} (dtype {})",
+                dtype.str()?
+            )))
+        }
+    }
+}
+
+/// `numpy.asarray(obj, dtype=float64)` of an array of real numbers, with a clear error naming
+/// `name`.
 fn as_f64_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         return Ok(a.clone());
     }
     let np = obj.py().import("numpy")?;
+    let raw = np
+        .call_method1("asarray", (obj,))
+        .map_err(|e| invalid(format!("{name} must be an array of numbers: {e}")))?;
+    check_dtype(&raw, name)?;
     let arr = np
-        .call_method1("asarray", (obj, "float64"))
+        .call_method1("asarray", (raw, "float64"))
         .map_err(|e| invalid(format!("{name} must be an array of numbers: {e}")))?;
     arr.cast_into::<PyArrayDyn<f64>>()
         .map_err(|_| invalid(format!("{name} must be an array of numbers")))
@@ -33,7 +87,7 @@ pub fn vec1(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
 }
 
 /// A 2-D float array from any array-like, as a read-only numpy borrow (no copy when the
-/// input is already float64).
+/// input is already C-contiguous float64).
 pub fn arr2<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<PyReadonlyArray2<'py, f64>> {
     let a = as_f64_array(obj, name)?;
     if a.ndim() != 2 {
@@ -47,6 +101,60 @@ pub fn arr2<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<PyReadonlyArra
     Ok(c.cast_into::<numpy::PyArray2<f64>>()
         .map_err(|_| invalid(format!("{name} must be 2-D")))?
         .readonly())
+}
+
+/// An integer argument as `i64`. A bool, a non-integer or an integer outside the 64-bit
+/// range (`2**70`) is an `InvalidInputError` naming the argument, not a `TypeError` or an
+/// `OverflowError`.
+pub fn int_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i64> {
+    if obj.is_instance_of::<PyBool>() {
+        return Err(invalid(format!("{name} must be an integer, got {}", repr(obj))));
+    }
+    obj.extract::<i64>().map_err(|e| {
+        let py = obj.py();
+        if e.is_instance_of::<PyOverflowError>(py) {
+            invalid(format!(
+                "{name} is too large: got {}, the limit is {}",
+                repr(obj),
+                i64::MAX
+            ))
+        } else if e.is_instance_of::<PyTypeError>(py) {
+            invalid(format!("{name} must be an integer, got {}", repr(obj)))
+        } else {
+            e
+        }
+    })
+}
+
+/// [`int_arg`] of an optional argument (`None` stays `None`).
+pub fn opt_int_arg(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<i64>> {
+    match obj {
+        Some(o) if !o.is_none() => int_arg(o, name).map(Some),
+        _ => Ok(None),
+    }
+}
+
+/// Physical memory of the machine in bytes, where the OS tells it (Linux: `/proc/meminfo`).
+fn physical_memory() -> Option<u128> {
+    static MEM: std::sync::OnceLock<Option<u128>> = std::sync::OnceLock::new();
+    *MEM.get_or_init(|| {
+        let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+        let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+        let kb: u128 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kb * 1024)
+    })
+}
+
+/// `MemoryError` (naming `what`, `n` and the bytes) when `bytes` cannot be held in this
+/// process: more than the address space, or more than the machine's physical memory. The
+/// allocations themselves are checked too (a failure is an error, not an abort); this check
+/// refuses up front what could only end in swapping or the OOM killer.
+pub fn check_bytes(what: &'static str, n: usize, bytes: u128) -> PyResult<()> {
+    let too_big = bytes > isize::MAX as u128 || physical_memory().is_some_and(|m| bytes > m);
+    if too_big {
+        return Err(to_py(Error::OutOfMemory { what, n, bytes }));
+    }
+    Ok(())
 }
 
 /// A read-only numpy copy of a slice.

@@ -11,14 +11,15 @@ use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
 use crate::chain::PyChain;
-use crate::convert::{arr2, vec1};
+use crate::convert::{arr2, check_bytes, opt_int_arg, vec1};
+use crate::run::{self, Work};
 use crate::errors::{invalid, to_py};
 
 type Arr1<'py> = Bound<'py, PyArray1<f64>>;
 type Arr2<'py> = Bound<'py, PyArray2<f64>>;
 
-fn grid_opts(grid: Option<i64>, span: f64) -> PyResult<GridOptions> {
-    let grid = match grid {
+fn grid_opts(grid: Option<&Bound<'_, PyAny>>, span: f64) -> PyResult<GridOptions> {
+    let grid = match opt_int_arg(grid, "grid")? {
         None => None,
         Some(g) if g < 3 => return Err(invalid(format!("grid must be >= 3, got {g}"))),
         Some(g) => Some(g as usize),
@@ -76,13 +77,14 @@ fn equilibria<'py>(
     chain: &PyChain,
     dx: f64,
     dy: f64,
-    grid: Option<i64>,
+    grid: Option<&Bound<'py, PyAny>>,
     span: f64,
 ) -> PyResult<Vec<Bound<'py, PyTuple>>> {
     let opts = grid_opts(grid, span)?;
     let c = chain.inner.clone();
-    let eqs = py
-        .detach(move || eq::equilibria(&c, dx, dy, &opts))
+    // A grid search over n - 2 angles: milliseconds and up, except for two links.
+    let work = if c.n() <= 2 { Work::Short } else { Work::Long };
+    let eqs = run::owned(py, work, None, move || eq::equilibria(&c, dx, dy, &opts))?
         .map_err(to_py)?;
     eqs.iter().map(|e| eq_tuple(py, e)).collect()
 }
@@ -102,9 +104,12 @@ fn equilibrium_under_force<'py>(
         _ => None,
     };
     let c = chain.inner.clone();
-    let e = py
-        .detach(move || eq::equilibrium_under_force(&c, fx, fy, start.as_deref()))
-        .map_err(to_py)?;
+    // Newton: up to 100 dense n x n solves.
+    let work = Work::from_cost_ns(50.0 * cube(c.n()) + 2e3);
+    let e = run::owned(py, work, None, move || {
+        eq::equilibrium_under_force(&c, fx, fy, start.as_deref())
+    })?
+    .map_err(to_py)?;
     eq_tuple(py, &e)
 }
 
@@ -118,12 +123,16 @@ fn tip_stiffness<'py>(
     fy: f64,
 ) -> PyResult<Arr2<'py>> {
     let q = vec1(angles, "angles")?;
-    let m = eq::tip_stiffness(&chain.inner, &q, fx, fy).map_err(to_py)?;
+    let c = chain.inner.clone();
+    // One dense (n + 2) x (n + 2) KKT solve.
+    let work = Work::from_cost_ns(cube(c.n() + 2) + 1e3);
+    let m = run::owned(py, work, None, move || eq::tip_stiffness(&c, &q, fx, fy))?
+        .map_err(to_py)?;
     Ok(mat2(py, &m))
 }
 
 fn curve_opts(
-    grid: Option<i64>,
+    grid: Option<&Bound<'_, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
@@ -134,6 +143,27 @@ fn curve_opts(
         quasi_window,
         ..CurveOptions::default()
     })
+}
+
+fn cube(n: usize) -> f64 {
+    (n as f64).powi(3)
+}
+
+/// Estimated cost (ns) of `b` curves of `m` points of `n` links: a few Newton steps with a
+/// dense solve per point, a grid search per point for `"global"`.
+fn curve_cost(b: usize, m: usize, n: usize, follow: Follow) -> f64 {
+    let per_point = match follow {
+        Follow::Global => 1e6,
+        _ => 5.0 * cube(n) + 2e3,
+    };
+    b as f64 * m as f64 * per_point
+}
+
+/// `MemoryError` before computing `b` curves of `m` points of `n` links that cannot be held
+/// (about `n + 8` floats per point, in the core and again in the returned arrays).
+fn check_curve_bytes(b: usize, m: usize, n: usize) -> PyResult<()> {
+    let bytes = 2 * (b as u128) * (m as u128) * (n as u128 + 8) * 8;
+    check_bytes("the force-deflection curves", n, bytes)
 }
 
 fn parse_follow(follow: &str) -> PyResult<Follow> {
@@ -180,7 +210,7 @@ fn force_deflection<'py>(
     dx_values: &Bound<'py, PyAny>,
     follow: &str,
     dy: f64,
-    grid: Option<i64>,
+    grid: Option<&Bound<'py, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
@@ -189,9 +219,13 @@ fn force_deflection<'py>(
     let opts = curve_opts(grid, span, quasi_ratio, quasi_window)?;
     let dxs = vec1(dx_values, "dx_values")?;
     let c = chain.inner.clone();
-    let curve = py
-        .detach(move || eq::force_deflection(&c, &dxs, follow, dy, &opts))
-        .map_err(to_py)?;
+    let (n, m) = (c.n(), dxs.len());
+    check_curve_bytes(1, m, n)?;
+    let work = Work::from_cost_ns(curve_cost(1, m, n, follow));
+    let curve = run::owned(py, work, None, move || {
+        eq::force_deflection(&c, &dxs, follow, dy, &opts)
+    })?
+    .map_err(to_py)?;
     curve_tuple(py, &curve, chain.inner.n())
 }
 
@@ -216,7 +250,7 @@ fn force_deflection_curves<'py>(
     dx_values: &Bound<'py, PyAny>,
     follow: &str,
     dy: f64,
-    grid: Option<i64>,
+    grid: Option<&Bound<'py, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
@@ -247,14 +281,18 @@ fn force_deflection_curves<'py>(
         }
         _ => None,
     };
-    let (lr, kr) = (rows(&l), rows(&k));
     let dxs = vec1(dx_values, "dx_values")?;
     let m = dxs.len();
-    let curves = py
-        .detach(move || {
-            eq::force_deflection_curves(&lr, &kr, q0.as_deref(), &dxs, follow, dy, &opts)
-        })
-        .map_err(to_py)?;
+    check_curve_bytes(b, m, n)?;
+    let (lr, kr) = (rows(&l), rows(&k));
+    let work = match Work::from_cost_ns(curve_cost(b, m, n, follow)) {
+        Work::Inline => Work::Short, // parallel: always on the pool
+        w => w,
+    };
+    let curves = run::owned(py, work, None, move || {
+        eq::force_deflection_curves(&lr, &kr, q0.as_deref(), &dxs, follow, dy, &opts)
+    })?
+    .map_err(to_py)?;
     let grid2 = |f: &dyn Fn(&eq::curve::CurvePoint) -> f64| -> Arr2<'py> {
         Array2::from_shape_fn((b, m), |(i, j)| f(&curves[i].points[j])).into_pyarray(py)
     };

@@ -1,5 +1,6 @@
 //! chainstiff-py: the thin PyO3 skin over chainstiff-core. It converts types, releases the GIL
-//! for real work and maps core errors to Python exceptions; it computes nothing itself.
+//! for real work, runs it on fork-safe thread pools where Ctrl-C can stop it ([`run`],
+//! [`pool`]) and maps core errors to Python exceptions; it computes nothing itself.
 
 use pyo3::prelude::*;
 
@@ -8,12 +9,20 @@ mod chain;
 mod convert;
 mod equilibrium;
 mod errors;
+mod pool;
+mod run;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // Load NumPy's C API now: rust-numpy loads it lazily on the first array it touches, and
+    // a signal arriving during that import made the load fail with a panic.
+    let py = m.py();
+    py.import("numpy")?;
+    numpy::PyArray1::<f64>::zeros(py, 0, false);
     errors::register(m)?;
     chain::register(m)?;
     buckling::register(m)?;
     equilibrium::register(m)?;
+    m.add("MAX_THREADS", pool::MAX_THREADS)?;
     Ok(())
 }

@@ -1,19 +1,25 @@
 //! Critical forces of many chains at once: row-major `(B, n)` lengths and stiffnesses, one
-//! load per row, in parallel on the current rayon pool.
+//! load per row, in parallel on the current rayon pool (the caller picks it with
+//! `ThreadPool::install`).
 //!
 //! Each row is validated and solved independently by the banded solver (O(n), exact: the
 //! same numbers as single calls) with a per-thread [`Banded`] workspace, so there is no
 //! allocation per row and the results do not depend on the number of threads or on how rows
 //! are split among them.
+//!
+//! The batch is cancellable: the token installed on the calling thread
+//! ([`crate::cancel::current`]) is read before the fan-out and polled before every row, so a
+//! cancelled batch returns [`Error::Interrupted`] within one row's work.
 
-use std::collections::HashMap;
 use std::fmt;
 use std::str::FromStr;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 
 use rayon::prelude::*;
 
 use super::banded::Banded;
+use crate::cancel;
 use crate::chain::validate;
 use crate::error::Error;
 
@@ -103,10 +109,16 @@ pub fn critical_forces(
         });
     }
     let first_err: Mutex<Option<(usize, Error)>> = Mutex::new(None);
+    let token = cancel::current();
+    let interrupted = AtomicBool::new(false);
     out.par_chunks_mut(ROWS_PER_TASK)
         .enumerate()
         .for_each_init(Banded::new, |ws, (c, chunk)| {
             for (r, slot) in chunk.iter_mut().enumerate() {
+                if token.as_ref().is_some_and(|t| t.is_cancelled()) {
+                    interrupted.store(true, Ordering::Relaxed);
+                    return;
+                }
                 let row = c * ROWS_PER_TASK + r;
                 let l = &lengths[row * n..(row + 1) * n];
                 let k = &stiffness[row * n..(row + 1) * n];
@@ -133,6 +145,12 @@ pub fn critical_forces(
                 }
             }
         });
+    if interrupted.into_inner() {
+        return Err(RowError {
+            row: None,
+            error: Error::Interrupted,
+        });
+    }
     match first_err.into_inner() {
         Ok(Some((row, error))) => Err(RowError {
             row: Some(first_row + row),
@@ -140,44 +158,4 @@ pub fn critical_forces(
         }),
         _ => Ok(()),
     }
-}
-
-/// Runs `f` on a rayon pool of `threads` threads (`None`: the global pool, all cores).
-/// Pools are built once per thread count and cached, so repeated calls cost no pool creation.
-pub fn with_threads<R: Send>(
-    threads: Option<usize>,
-    f: impl FnOnce() -> R + Send,
-) -> Result<R, Error> {
-    let Some(t) = threads else {
-        return Ok(f());
-    };
-    if t == 0 {
-        return Err(Error::invalid(
-            "threads",
-            None,
-            "must be >= 1 or None, got 0",
-        ));
-    }
-    static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
-    let pool = {
-        let mut g = POOLS
-            .get_or_init(|| Mutex::new(HashMap::new()))
-            .lock()
-            .map_err(|_| Error::invalid("threads", None, "thread-pool cache is poisoned"))?;
-        match g.get(&t) {
-            Some(p) => p.clone(),
-            None => {
-                let p = rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build()
-                    .map_err(|e| {
-                        Error::invalid("threads", None, format!("could not start {t} threads: {e}"))
-                    })?;
-                let p = Arc::new(p);
-                g.insert(t, p.clone());
-                p
-            }
-        }
-    };
-    Ok(pool.install(f))
 }

@@ -1,9 +1,12 @@
 //! Many curves at once: one chain per row of `(B, n)` arrays, in parallel with rayon. Each
 //! row is computed exactly as a single call, so the numbers do not depend on the thread count.
+//! Cancellable: the caller's token ([`crate::cancel::current`]) is checked before each curve
+//! and installed in each task, so the curve loops' own checks see it.
 
 use rayon::prelude::*;
 
 use super::curve::{force_deflection, Curve, CurveOptions, Follow};
+use crate::cancel;
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 
@@ -78,6 +81,7 @@ pub fn force_deflection_curves(
     }
     let chains: Vec<Chain> = (0..b)
         .map(|r| {
+            cancel::check()?;
             Chain::new(
                 lengths[r].clone(),
                 stiffness[r].clone(),
@@ -86,10 +90,22 @@ pub fn force_deflection_curves(
             .map_err(|e| at_row(e, r))
         })
         .collect::<Result<_>>()?;
+    // The caller's cancellation token, handed to every task (it is a thread-local).
+    let token = cancel::current();
     let out: Vec<Result<Curve>> = chains
         .par_iter()
         .enumerate()
-        .map(|(r, c)| force_deflection(c, dx_values, follow, dy, opts).map_err(|e| at_row(e, r)))
+        .map(|(r, c)| {
+            let curve = || force_deflection(c, dx_values, follow, dy, opts);
+            match &token {
+                Some(t) => {
+                    t.check()?;
+                    cancel::scope(t, curve)
+                }
+                None => curve(),
+            }
+            .map_err(|e| at_row(e, r))
+        })
         .collect();
     out.into_iter().collect()
 }
