@@ -123,7 +123,9 @@ def critical_forces(
     lengths, stiffness : array_like, shape (B, n)
         One chain per row (same rules as :class:`Chain`).
     threads : int, optional
-        Worker threads (``>= 1``); ``None`` uses every core. The results do not depend on it.
+        Worker threads, ``1 .. chainstiff._core.MAX_THREADS`` (256); ``None`` uses every core.
+        The results do not depend on it. Pools are reused (at most 4, with at most 256
+        workers in all, are kept) and rebuilt in a forked child.
     on_invalid : {"raise", "nan"}
         ``"raise"``: an :class:`InvalidInputError` naming the first bad row
         (``"row 3: stiffness[1] must be >= 0, got -1"``); ``"nan"``: NaN for that row.
@@ -149,8 +151,16 @@ def critical_forces(
             raise InvalidInputError(f"threads must be an int >= 1 or None, got {threads!r}")
         threads = int(threads)
     try:
-        L = np.ascontiguousarray(lengths, dtype=np.float64)
-        K = np.ascontiguousarray(stiffness, dtype=np.float64)
+        L, K = np.asarray(lengths), np.asarray(stiffness)
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"lengths and stiffness must be arrays of numbers: {e}") from None
+    if L.dtype.kind not in "fiu" or K.dtype.kind not in "fiu":
+        # complex, dates, strings, objects: the core names what is wrong (or converts object
+        # arrays of real numbers)
+        return _core.critical_forces(L, K, threads, on_invalid)
+    try:
+        L = np.ascontiguousarray(L, dtype=np.float64)
+        K = np.ascontiguousarray(K, dtype=np.float64)
     except (TypeError, ValueError) as e:
         raise InvalidInputError(f"lengths and stiffness must be arrays of numbers: {e}") from None
     if L.ndim != 2 or (L.shape[0] <= CHUNK_ROWS and not progress):

@@ -6,6 +6,9 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 import numpy.typing as npt
 
+#: Largest accepted ``threads=`` of the parallel batch functions.
+MAX_THREADS: int
+
 class InvalidInputError(ValueError): ...
 class UnreachableError(ValueError): ...
 class ConvergenceError(ArithmeticError): ...
@@ -49,7 +52,7 @@ def critical_forces(
     stiffness: npt.ArrayLike,
     threads: Optional[int] = None,
     on_invalid: str = "raise",
-    start: int = 0,
+    start: Optional[int] = 0,
     stop: Optional[int] = None,
 ) -> npt.NDArray[np.float64]: ...
 

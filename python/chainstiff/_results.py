@@ -1,17 +1,64 @@
 """Small frozen result objects shared by the Rust-backed API and :mod:`chainstiff.reference`.
 
 They are plain containers (no numerics), so sharing them does not couple the two
-implementations.  Arrays stored in them are made read-only.
+implementations.  Arrays stored in them are made read-only (also in pickled and copied
+results), and results compare by value (``==``, array-aware and NaN-aware); being mutable-free
+containers of arrays, they are not hashable.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Optional, Tuple
+import operator
+from dataclasses import dataclass, field, fields
+from typing import Any, Iterator, Optional, Tuple, Union, overload
 
 import numpy as np
 
 __all__ = ["Mode", "BucklingAnalysis", "Equilibrium", "Event", "Curve", "Curves"]
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Value equality of two field values: arrays by shape and entries, NaN equal to NaN (a
+    degenerate tip stiffness is NaN in every copy); tuples entry by entry."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.shape != b.shape:
+            return False
+        if a.dtype.kind in "fc" or b.dtype.kind in "fc":
+            return bool(np.array_equal(a, b, equal_nan=True))
+        return bool(np.array_equal(a, b))
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return True
+    return bool(a == b)
+
+
+class _Value:
+    """Value semantics of the frozen result classes.
+
+    - ``==`` compares every field by value (arrays entry by entry, NaN equal to NaN), so a
+      copy or an unpickled result equals its original. Results are not hashable (they hold
+      arrays, like NumPy arrays themselves).
+    - Pickling and copying rebuild the object through its constructor, so the arrays of the
+      copy are read-only like the original's.
+    """
+
+    __slots__ = ()
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(_same(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))  # type: ignore[arg-type]
+
+    def __ne__(self, other: object) -> bool:
+        eq = self.__eq__(other)
+        return eq if eq is NotImplemented else not eq
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]:
+        return (type(self), tuple(getattr(self, f.name) for f in fields(self)))  # type: ignore[arg-type]
 
 
 def _frozen(a: object, dtype: type = float) -> np.ndarray:
@@ -31,11 +78,12 @@ def _freeze_curve_arrays(obj: "Curve | Curves") -> None:
 
 
 def _fmt(a: np.ndarray, digits: int = 4) -> str:
-    return np.array2string(np.asarray(a), precision=digits, separator=", ", suppress_small=True)
+    # No suppress_small: tiny entries (lengths of 1e-7) print in scientific notation, not as 0.
+    return np.array2string(np.asarray(a), precision=digits, separator=", ")
 
 
 @dataclass(frozen=True, repr=False, eq=False)
-class Mode:
+class Mode(_Value):
     """One buckling mode of a straight chain (DESIGN §2).
 
     Attributes
@@ -80,7 +128,7 @@ class Mode:
 
 
 @dataclass(frozen=True, repr=False, eq=False)
-class BucklingAnalysis:
+class BucklingAnalysis(_Value):
     """Buckling analysis of a straight chain: the critical force and the modes, lowest load first.
 
     ``eigenvalues`` holds the ``n + 1`` eigenvalues of ``B^-1 A`` (eq. 34) for
@@ -121,7 +169,7 @@ class BucklingAnalysis:
 
 
 @dataclass(frozen=True, repr=False, eq=False)
-class Equilibrium:
+class Equilibrium(_Value):
     """An equilibrium of a loaded chain (DESIGN §3).
 
     Attributes
@@ -173,7 +221,7 @@ class Equilibrium:
 
 
 @dataclass(frozen=True, repr=False, eq=False)
-class Event:
+class Event(_Value):
     """An event on a force-deflection curve (DESIGN §4).
 
     ``kind`` is ``"bifurcation"``, ``"buckling"``, ``"snap"`` or ``"quasi-buckling"``;
@@ -204,7 +252,7 @@ class Event:
 
 
 @dataclass(frozen=True, repr=False, eq=False)
-class Curve:
+class Curve(_Value):
     """A force-deflection curve: per-point arrays (length m) and the events found on it."""
 
     dx: np.ndarray
@@ -241,10 +289,11 @@ class Curve:
 
 
 @dataclass(frozen=True, repr=False, eq=False)
-class Curves:
+class Curves(_Value):
     """Force-deflection curves of ``B`` chains on one sweep: ``(B, m)`` arrays (``angles`` is
     ``(B, m, n)``), per-chain ``labels`` and ``events``. ``curves[b]`` is chain ``b``'s
-    :class:`Curve`; iterating yields them in order."""
+    :class:`Curve`, ``curves[i:j]`` the :class:`Curves` of chains ``i..j``; iterating yields
+    the curves in order."""
 
     dx: np.ndarray
     dy: np.ndarray
@@ -267,7 +316,26 @@ class Curves:
     def __len__(self) -> int:
         return int(self.fx.shape[0])
 
-    def __getitem__(self, b: int) -> Curve:
+    @overload
+    def __getitem__(self, b: int) -> Curve: ...
+    @overload
+    def __getitem__(self, b: slice) -> "Curves": ...
+    def __getitem__(self, b: Union[int, slice]) -> "Curve | Curves":
+        """``curves[b]``: chain ``b``'s :class:`Curve`; ``curves[i:j:k]``: a :class:`Curves` of
+        those chains. Other indices (lists, arrays, tuples) are a ``TypeError``."""
+        if isinstance(b, slice):
+            return Curves(
+                dx=self.dx[b], dy=self.dy[b], fx=self.fx[b], fy=self.fy[b],
+                axial_load=self.axial_load[b], energy=self.energy[b], angles=self.angles[b],
+                stiffness=self.stiffness[b], stable=self.stable[b], labels=self.labels[b],
+                events=self.events[b], follow=self.follow,
+            )
+        if isinstance(b, (bool, np.bool_)) or not hasattr(b, "__index__"):
+            raise TypeError(
+                "Curves indices must be integers (one chain's Curve) or slices (a Curves), "
+                f"got {type(b).__name__}"
+            )
+        b = operator.index(b)
         if not -len(self) <= b < len(self):
             raise IndexError(f"curve index {b} out of range for {len(self)} curves")
         return Curve(
@@ -277,7 +345,7 @@ class Curves:
             events=self.events[b], follow=self.follow,
         )
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[Curve]:
         return (self[b] for b in range(len(self)))
 
     def __repr__(self) -> str:

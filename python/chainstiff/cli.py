@@ -2,6 +2,9 @@
 
 Every command prints a human-readable table by default and machine-readable output with
 ``--json``; errors are one line on stderr and a non-zero exit status.
+
+``--json`` output is strict JSON (RFC 8259), readable by any parser: a number that is not
+finite (the infinite tangent stiffness of a straight state, a NaN) is written as ``null``.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ import argparse
 import csv
 import io
 import json
+import math
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -20,6 +24,29 @@ EXIT_USAGE = 2
 
 class CliError(Exception):
     """An error reported as one line and exit status 2."""
+
+
+def _jsonable(v: Any) -> Any:
+    """``v`` with NumPy scalars and arrays made Python values and non-finite floats ``None``."""
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return [_jsonable(x) for x in v.tolist()]
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return f if math.isfinite(f) else None
+    return v
+
+
+def _dumps(obj: Any) -> str:
+    """Strict JSON: non-finite numbers become ``null`` (``allow_nan=False`` guards it)."""
+    return json.dumps(_jsonable(obj), allow_nan=False)
 
 
 def _floats(text: str, name: str) -> List[float]:
@@ -55,7 +82,12 @@ def _add_chain_args(p: argparse.ArgumentParser, initial: bool = False) -> None:
             default=None,
             help="relative joint angles of the unloaded shape (radians), comma-separated; default straight",
         )
-    p.add_argument("--json", action="store_true", help="machine-readable JSON output")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="machine-readable output: strict JSON, non-finite numbers (e.g. the infinite "
+        "stiffness of a straight state) written as null",
+    )
 
 
 def _mode_dict(m: Any) -> Dict[str, Any]:
@@ -77,7 +109,7 @@ def cmd_critical(args: argparse.Namespace) -> int:
     chain = _chain(args)
     f = cs.critical_force(chain, method=args.method)
     if args.json:
-        print(json.dumps({"critical_force": f, "method": args.method, "n": chain.n}))
+        print(_dumps({"critical_force": f, "method": args.method, "n": chain.n}))
     else:
         print(f"critical force: {f:.10g}")
     return 0
@@ -96,7 +128,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
         }
         if a.eigenvalues is not None:
             out["eigenvalues"] = [float(v) for v in a.eigenvalues]
-        print(json.dumps(out))
+        print(_dumps(out))
         return 0
     print(f"critical force: {a.critical_force:.10g}   (method {a.method}, {chain.n} links)")
     print(f"{'#':>3}  {'load':>12}  {'energy factor':>13}  {'shape':<5} {'signs':<{max(5, chain.n)}}  "
@@ -156,9 +188,8 @@ def cmd_curve(args: argparse.Namespace) -> int:
     c = cs.force_deflection(chain, dx, follow=args.follow)
     rows = _curve_rows(c)
     if args.json or args.format == "json":
-        text = json.dumps(
-            {"follow": c.follow, "points": rows, "events": [_event_dict(e) for e in c.events]},
-            default=float,
+        text = _dumps(
+            {"follow": c.follow, "points": rows, "events": [_event_dict(e) for e in c.events]}
         )
     else:
         buf = io.StringIO()
@@ -321,7 +352,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dx-max", type=float, required=True, help="last tip deflection")
     s.add_argument("--points", type=int, default=101, help="number of points (default 101)")
     s.add_argument("--follow", default="stable", choices=["stable", "global"])
-    s.add_argument("--format", default="csv", choices=["csv", "json"])
+    s.add_argument("--format", default="csv", choices=["csv", "json"],
+                   help="table format (json: strict JSON, as --json)")
     s.add_argument("--out", default=None, help="write the table to this file instead of stdout")
     s.add_argument("--plot", default=None, help="also draw the curve into this PNG file")
     s.set_defaults(func=cmd_curve)

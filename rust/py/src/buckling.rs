@@ -9,9 +9,9 @@ use pyo3::types::{PyDict, PyList};
 
 use crate::chain::PyChain;
 use crate::convert::{arr2, check_bytes, opt_int_arg, shape_str};
+use crate::errors::{invalid, to_py};
 use crate::pool;
 use crate::run::{self, Work};
-use crate::errors::{invalid, to_py};
 
 fn chain_of<'a>(obj: &'a Bound<'_, PyAny>) -> PyResult<&'a Bound<'a, PyChain>> {
     obj.cast::<PyChain>().map_err(|_| {
@@ -67,8 +67,7 @@ fn critical_force(py: Python<'_>, chain: &Bound<'_, PyAny>, method: &str) -> PyR
         Work::Inline => buckling::critical_force(inner, m).map_err(to_py),
         work => {
             let owned = inner.clone();
-            run::owned(py, work, None, move || buckling::critical_force(&owned, m))?
-                .map_err(to_py)
+            run::owned(py, work, None, move || buckling::critical_force(&owned, m))?.map_err(to_py)
         }
     }
 }

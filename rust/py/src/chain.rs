@@ -78,7 +78,13 @@ impl std::fmt::Display for Fmt {
             let decimals = (DIGITS - 1 - exp).max(0) as usize;
             f.write_str(&trim(&format!("{x:.decimals$}")))
         } else {
-            write!(f, "{}e{}{:02}", trim(mant), if exp < 0 { '-' } else { '+' }, exp.abs())
+            write!(
+                f,
+                "{}e{}{:02}",
+                trim(mant),
+                if exp < 0 { '-' } else { '+' },
+                exp.abs()
+            )
         }
     }
 }

@@ -108,7 +108,10 @@ pub fn arr2<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<PyReadonlyArra
 /// `OverflowError`.
 pub fn int_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i64> {
     if obj.is_instance_of::<PyBool>() {
-        return Err(invalid(format!("{name} must be an integer, got {}", repr(obj))));
+        return Err(invalid(format!(
+            "{name} must be an integer, got {}",
+            repr(obj)
+        )));
     }
     obj.extract::<i64>().map_err(|e| {
         let py = obj.py();

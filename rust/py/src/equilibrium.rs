@@ -12,8 +12,8 @@ use pyo3::types::PyTuple;
 
 use crate::chain::PyChain;
 use crate::convert::{arr2, check_bytes, opt_int_arg, vec1};
-use crate::run::{self, Work};
 use crate::errors::{invalid, to_py};
+use crate::run::{self, Work};
 
 type Arr1<'py> = Bound<'py, PyArray1<f64>>;
 type Arr2<'py> = Bound<'py, PyArray2<f64>>;
@@ -84,8 +84,8 @@ fn equilibria<'py>(
     let c = chain.inner.clone();
     // A grid search over n - 2 angles: milliseconds and up, except for two links.
     let work = if c.n() <= 2 { Work::Short } else { Work::Long };
-    let eqs = run::owned(py, work, None, move || eq::equilibria(&c, dx, dy, &opts))?
-        .map_err(to_py)?;
+    let eqs =
+        run::owned(py, work, None, move || eq::equilibria(&c, dx, dy, &opts))?.map_err(to_py)?;
     eqs.iter().map(|e| eq_tuple(py, e)).collect()
 }
 
@@ -126,8 +126,8 @@ fn tip_stiffness<'py>(
     let c = chain.inner.clone();
     // One dense (n + 2) x (n + 2) KKT solve.
     let work = Work::from_cost_ns(cube(c.n() + 2) + 1e3);
-    let m = run::owned(py, work, None, move || eq::tip_stiffness(&c, &q, fx, fy))?
-        .map_err(to_py)?;
+    let m =
+        run::owned(py, work, None, move || eq::tip_stiffness(&c, &q, fx, fy))?.map_err(to_py)?;
     Ok(mat2(py, &m))
 }
 

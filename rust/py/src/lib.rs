@@ -2,6 +2,7 @@
 //! for real work, runs it on fork-safe thread pools where Ctrl-C can stop it ([`run`],
 //! [`pool`]) and maps core errors to Python exceptions; it computes nothing itself.
 
+use pyo3::exceptions::PyImportError;
 use pyo3::prelude::*;
 
 mod buckling;
@@ -18,7 +19,15 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // a signal arriving during that import made the load fail with a panic.
     let py = m.py();
     py.import("numpy")?;
-    numpy::PyArray1::<f64>::zeros(py, 0, false);
+    let loaded = std::panic::catch_unwind(|| {
+        numpy::PyArray1::<f64>::zeros(py, 0, false);
+    });
+    if loaded.is_err() {
+        // (a signal during this import): the import fails cleanly and can be retried
+        return Err(PyImportError::new_err(
+            "chainstiff: could not load NumPy's C API (interrupted?); import again",
+        ));
+    }
     errors::register(m)?;
     chain::register(m)?;
     buckling::register(m)?;

@@ -9,10 +9,12 @@
 //!   (a new id) it forgets the parent's pools without dropping them (dropping would signal
 //!   workers that are not there) and builds fresh ones. A pool holds a few kB, so the leak is
 //!   bounded by [`CACHED_POOLS`] per fork.
-//! - **bounded threads**: at most [`CACHED_POOLS`] pools are kept, least recently used
-//!   dropped first (a dropped pool's workers exit once they are idle), and a pool has at
-//!   most [`MAX_THREADS`] workers. `threads=None` is the pool of
-//!   `std::thread::available_parallelism()` workers.
+//! - **bounded threads**: a pool has at most [`MAX_THREADS`] workers, and the cache keeps at
+//!   most [`CACHED_POOLS`] pools with at most [`MAX_THREADS`] workers in all (the most
+//!   recently used pool is always kept; least recently used dropped first; a dropped pool's
+//!   workers exit once idle). So the library holds at most `MAX_THREADS` idle threads, plus
+//!   those of pools still busy in calls from other Python threads. `threads=None` is the
+//!   pool of `std::thread::available_parallelism()` workers.
 
 use std::sync::{Arc, Mutex};
 
@@ -72,7 +74,9 @@ pub fn check_threads(threads: Option<i64>) -> PyResult<Option<usize>> {
 
 /// The pool of `threads` workers (`None`: [`default_threads`]), built on first use.
 pub fn get(threads: Option<usize>) -> PyResult<Arc<ThreadPool>> {
-    let t = threads.unwrap_or_else(default_threads).clamp(1, MAX_THREADS);
+    let t = threads
+        .unwrap_or_else(default_threads)
+        .clamp(1, MAX_THREADS);
     {
         let mut g = lock();
         if let Some(i) = g.pools.iter().position(|(n, _)| *n == t) {
@@ -96,11 +100,14 @@ pub fn get(threads: Option<usize>) -> PyResult<Arc<ThreadPool>> {
             return Ok(q.clone());
         }
         g.pools.push((t, p.clone()));
-        if g.pools.len() > CACHED_POOLS {
-            Some(g.pools.remove(0))
-        } else {
-            None
+        let mut evicted = Vec::new();
+        while g.pools.len() > 1
+            && (g.pools.len() > CACHED_POOLS
+                || g.pools.iter().map(|(n, _)| n).sum::<usize>() > MAX_THREADS)
+        {
+            evicted.push(g.pools.remove(0));
         }
+        evicted
     };
     drop(evicted);
     Ok(p)

@@ -30,7 +30,7 @@ use crate::pool;
 /// How often a waiting call checks for signals.
 pub const POLL: Duration = Duration::from_millis(20);
 /// How long an interrupted [`owned`] job may take to stop before it is abandoned.
-pub const GRACE: Duration = Duration::from_millis(100);
+pub const GRACE: Duration = Duration::from_millis(50);
 
 /// How a call is run, from its estimated cost.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,7 +78,9 @@ fn wait<R>(rx: &Receiver<Sent<R>>, token: &Token) -> Result<Sent<R>, PyErr> {
             }
             Err(RecvTimeoutError::Disconnected) => {
                 // Unreachable: the job always sends (panics are caught); report rather than hang.
-                return Ok(Err(Box::new("chainstiff: the worker job ended without a result")));
+                return Ok(Err(Box::new(
+                    "chainstiff: the worker job ended without a result",
+                )));
             }
         }
     }
