@@ -9,20 +9,18 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import pickle
 import signal
 import subprocess
 import sys
 import textwrap
-from fractions import Fraction
 from decimal import Decimal
+from fractions import Fraction
 from typing import Any, Dict, List
 
+import chainstiff as cs
 import numpy as np
 import pytest
-
-import chainstiff as cs
 from chainstiff import _core, cli
 
 TIMEOUT = 120
@@ -281,7 +279,8 @@ def test_chain_hash_agrees_with_eq_for_signed_zeros() -> None:
 
 def _results() -> List[Any]:
     chain3 = cs.Chain([1, 1, 1], [0, 1, 1], [0.3, -0.5, 0.2])
-    L = np.ones((3, 3)); K = np.array([[0, 1, 1], [1, 1, 1.0], [1, 2, 1.0]])
+    L = np.ones((3, 3))
+    K = np.array([[0, 1, 1], [1, 1, 1.0], [1, 2, 1.0]])
     q0 = np.array([[-0.3, 0.5, 0.4], [0.2, -0.4, 0.3], [0.1, 0.2, -0.3]])
     curves = cs.force_deflection_curves(L, K, q0, np.linspace(0, 0.3, 4))
     straight = cs.force_deflection(cs.Chain.uniform(3), np.linspace(0, 1, 11))
@@ -349,7 +348,7 @@ def test_curves_slicing_returns_curves() -> None:
 # input types, reprs
 # ----------------------------------------------------------------------------------------
 
-_BAD = {
+_BAD: Dict[str, Any] = {
     "complex": np.array([1 + 1j, 1.0]),
     "complex zero imaginary": np.array([1.0, 1.0], dtype=complex),
     "datetime64": np.array(["2020-01-01", "2020-01-02"], dtype="datetime64[D]"),
@@ -378,13 +377,14 @@ def test_non_real_inputs_are_rejected_naming_the_argument(kind: str) -> None:
 
 def test_complex_scalars_are_rejected() -> None:
     with pytest.raises(cs.InvalidInputError, match="dx"):
-        cs.equilibria(cs.Chain.uniform(3), np.complex128(0.1 + 0.1j))
+        cs.equilibria(cs.Chain.uniform(3), np.complex128(0.1 + 0.1j))  # type: ignore[arg-type]
     with pytest.raises(cs.InvalidInputError, match="fx"):
-        cs.equilibrium_under_force(cs.Chain.uniform(3), 1j, 0.0)
+        cs.equilibrium_under_force(cs.Chain.uniform(3), 1j, 0.0)  # type: ignore[arg-type]
 
 
 def test_exact_real_numbers_are_accepted() -> None:
-    c = cs.Chain([Fraction(1, 2), np.float32(1.5)], np.array([1, 2], dtype=np.int8))
+    lengths: Any = [Fraction(1, 2), np.float32(1.5)]
+    c = cs.Chain(lengths, np.array([1, 2], dtype=np.int8))
     assert c.lengths.tolist() == [0.5, 1.5] and c.stiffness.tolist() == [1.0, 2.0]
     # checked against the independent NumPy reference
     ref = cs.reference.critical_force(([0.5, 1.5], [1.0, 2.0]))
@@ -505,6 +505,7 @@ def test_cli_json_is_strict(argv: List[str], capsys: pytest.CaptureFixture) -> N
 def test_cli_json_writes_non_finite_numbers_as_null() -> None:
     text = cli._dumps({"a": float("inf"), "b": [np.float64("nan"), 1.5], "c": np.array([-np.inf, 2])})
     assert _strict(text) == {"a": None, "b": [None, 1.5], "c": [None, 2.0]}
-    sub = cli.build_parser()._subparsers._group_actions[0].choices["curve"]  # type: ignore[union-attr]
+    group: Any = cli.build_parser()._subparsers
+    sub = group._group_actions[0].choices["curve"]
     assert "null" in sub.format_help()
 

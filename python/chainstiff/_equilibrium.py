@@ -54,7 +54,7 @@ def _grid(grid: object) -> Optional[int]:
 
 
 def _float(name: str, v: object) -> float:
-    if np.iscomplexobj(v):  # float() would drop the imaginary part of a NumPy complex
+    if np.iscomplexobj(v):  # type: ignore[arg-type]  # float() would drop the imaginary part of a NumPy complex
         raise _core.InvalidInputError(f"{name} must be a real number, got {v!r}")
     try:
         f = float(v)  # type: ignore[arg-type]
