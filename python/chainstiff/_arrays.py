@@ -25,14 +25,24 @@ def is_pandas(obj: Any) -> bool:
     return (mod == "pandas" or mod.startswith("pandas.")) and hasattr(obj, "index") and hasattr(obj, "to_numpy")
 
 
+#: dtype kinds that are not real numbers: bool, complex, timedelta, datetime, bytes, str, void.
+_NOT_REAL = "bcmMSUV"
+
+
 def _to_float(obj: Any, name: str) -> np.ndarray:
     """``obj`` as a float64 array; pandas missing values (``pd.NA``, ``None``, ``NaN``) become NaN
     (invalid input, which the core names, or NaN rows under ``on_invalid="nan"``)."""
     try:
         if is_pandas(obj):
             return np.asarray(obj.to_numpy(dtype=np.float64, na_value=np.nan), dtype=np.float64)
-        return np.asarray(obj, dtype=np.float64)
+        arr = np.asarray(obj)
+        if arr.dtype.kind in _NOT_REAL:
+            # complex parts would be dropped, dates and bools read as numbers: refuse them
+            raise InvalidInputError(f"{name} must be an array of real numbers, got dtype {arr.dtype}")
+        return np.asarray(arr, dtype=np.float64)
     except (TypeError, ValueError) as e:
+        if isinstance(e, InvalidInputError):
+            raise
         raise InvalidInputError(f"{name} must be an array of numbers: {e}") from None
 
 

@@ -127,7 +127,9 @@ def critical_forces(
         ``(..., n)`` stacks give ``(...)`` results. pandas DataFrames (nullable columns too:
         ``pd.NA`` counts as NaN, an invalid entry) give a Series on their index.
     threads : int, optional
-        Worker threads (``>= 1``); ``None`` uses every core. The results do not depend on it.
+        Worker threads, ``1 .. chainstiff._core.MAX_THREADS`` (256); ``None`` uses every core.
+        The results do not depend on it. Pools are reused (at most 4, with at most 256
+        workers in all, are kept) and rebuilt in a forked child.
     on_invalid : {"raise", "nan"}
         ``"raise"``: an :class:`InvalidInputError` naming the first bad row
         (``"row 3: stiffness[1] must be >= 0, got -1"``); ``"nan"``: NaN for that row.

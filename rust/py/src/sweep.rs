@@ -15,6 +15,8 @@ use pyo3::types::{PyList, PyTuple};
 
 use crate::convert::{arr2, shape_str};
 use crate::errors::{invalid, to_py, ConvergenceError};
+use crate::pool;
+use crate::run::{self, Work};
 
 fn row_err(e: RowError) -> PyErr {
     let msg = e.to_string();
@@ -26,11 +28,12 @@ fn row_err(e: RowError) -> PyErr {
     }
 }
 
-fn threads_of(threads: Option<i64>) -> PyResult<Option<usize>> {
-    match threads {
-        None => Ok(None),
-        Some(t) if t >= 1 => Ok(Some(t as usize)),
-        Some(t) => Err(invalid(format!("threads must be >= 1 or None, got {t}"))),
+/// How a batch over `values` inputs of about `ns_each` nanoseconds each is run: always on the
+/// pool (the batch is parallel), interruptible when long (the loops poll between rows).
+fn batch_work(values: usize, ns_each: f64) -> Work {
+    match Work::from_cost_ns(ns_each * values as f64 + 1e3) {
+        Work::Inline => Work::Short,
+        w => w,
     }
 }
 
@@ -84,16 +87,13 @@ fn critical_forces_at<'py>(
     row_offset: usize,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
-    let threads = threads_of(threads)?;
+    let threads = pool::check_threads(threads)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
     let (ls, ks, rows, n) = pair(&l, &k)?;
     let mut out = vec![0.0; rows];
-    py.detach(|| {
-        buckling::batch::with_threads(threads, || {
-            buckling::critical_forces(ls, ks, n, &mut out, oi, row_offset)
-        })
-    })
-    .map_err(to_py)?
+    run::borrowed(py, batch_work(ls.len(), 20.0), threads, || {
+        buckling::critical_forces(ls, ks, n, &mut out, oi, row_offset)
+    })?
     .map_err(row_err)?;
     Ok(PyArray1::from_vec(py, out))
 }
@@ -117,7 +117,7 @@ fn buckling_loads<'py>(
     method: &str,
 ) -> PyResult<Bound<'py, PyTuple>> {
     let policy = policy_of(on_invalid)?;
-    let threads = threads_of(threads)?;
+    let threads = pool::check_threads(threads)?;
     let method: Method = method.parse().map_err(to_py)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
     let (ls, ks, rows, n) = pair(&l, &k)?;
@@ -140,22 +140,19 @@ fn buckling_loads<'py>(
     } else {
         (Vec::new(), Vec::new(), Vec::new(), Vec::new())
     };
-    let errs = py
-        .detach(|| {
-            let first = first_mode.then(|| FirstModes {
-                label: &mut label,
-                half_waves: &mut hw,
-                signs: &mut signs,
-                angles: &mut angles,
-            });
-            buckling::batch::with_threads(threads, || {
-                loads::buckling_loads(
-                    ls, ks, n, count, method, &mut out, first, policy, row_offset,
-                )
-            })
-        })
-        .map_err(to_py)?
-        .map_err(row_err)?;
+    let work = batch_work(ls.len(), 60.0 * count as f64);
+    let errs = run::borrowed(py, work, threads, || {
+        let first = first_mode.then(|| FirstModes {
+            label: &mut label,
+            half_waves: &mut hw,
+            signs: &mut signs,
+            angles: &mut angles,
+        });
+        loads::buckling_loads(
+            ls, ks, n, count, method, &mut out, first, policy, row_offset,
+        )
+    })?
+    .map_err(row_err)?;
     let shape_err = |e: numpy::ndarray::ShapeError| invalid(format!("internal shape error: {e}"));
     let loads_arr = Array2::from_shape_vec((rows, count), out)
         .map_err(shape_err)?
@@ -227,7 +224,7 @@ fn force_deflection_rows_at<'py>(
         ..CurveOptions::default()
     };
     let policy = policy_of(on_invalid)?;
-    let threads = threads_of(threads)?;
+    let threads = pool::check_threads(threads)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
     let (ls, ks, b, n) = pair(&l, &k)?;
     let q0 = match initial_angles {
@@ -259,16 +256,13 @@ fn force_deflection_rows_at<'py>(
     let dxs = dx
         .as_slice()
         .map_err(|_| invalid("dx_values must be C-contiguous"))?;
-    let (curves, errs) = py
-        .detach(|| {
-            buckling::batch::with_threads(threads, || {
-                force_deflection_rows(
-                    ls, ks, q0s, n, dxs, m, per_row, follow, dy, &opts, policy, row_offset,
-                )
-            })
-        })
-        .map_err(to_py)?
-        .map_err(row_err)?;
+    let work = batch_work(ls.len() * m, 2e3);
+    let (curves, errs) = run::borrowed(py, work, threads, || {
+        force_deflection_rows(
+            ls, ks, q0s, n, dxs, m, per_row, follow, dy, &opts, policy, row_offset,
+        )
+    })?
+    .map_err(row_err)?;
     let point = |i: usize, j: usize| curves[i].as_ref().map(|c| &c.points[j]);
     let grid2 = |f: &dyn Fn(&chainstiff_core::equilibrium::curve::CurvePoint) -> f64| -> Arr2<'py> {
         Array2::from_shape_fn((b, m), |(i, j)| point(i, j).map_or(f64::NAN, f)).into_pyarray(py)
