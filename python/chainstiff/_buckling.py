@@ -6,7 +6,8 @@ only build the result objects and drive the batch in chunks.
 
 from __future__ import annotations
 
-from typing import Optional
+import warnings
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -14,7 +15,50 @@ from . import _core
 from ._core import Chain, InvalidInputError
 from ._results import BucklingAnalysis, Mode
 
-__all__ = ["critical_force", "buckling_modes", "critical_forces"]
+__all__ = ["critical_force", "buckling_modes", "critical_forces", "AccuracyWarning"]
+
+
+class AccuracyWarning(UserWarning):
+    """A ``"paper"`` or ``"dense"`` result differs from the certified banded load.
+
+    Algorithm 1 (``"paper"``) and the dense pencil (``"dense"``) are kept for reproduction;
+    both lose accuracy when the joint stiffness-to-length ratios ``k/L`` spread over many
+    decades (their round-off is ``eps`` times the largest load). Every result of theirs is
+    checked against the banded solver, whose loads are certified by Sturm counts to ~1e-15
+    relative; a difference above ``ACCURACY_RTOL`` raises this warning.
+
+    Examples
+    --------
+    >>> import warnings, chainstiff as cs
+    >>> with warnings.catch_warnings(record=True) as w:
+    ...     warnings.simplefilter("always")
+    ...     f = cs.critical_force(cs.Chain([1] * 4, [1, 1, 1, 1e16]), method="dense")
+    >>> issubclass(w[0].category, cs.AccuracyWarning)
+    True
+    """
+
+
+#: Relative difference from the certified banded load above which ``"paper"`` and
+#: ``"dense"`` results raise :class:`AccuracyWarning`.
+ACCURACY_RTOL = 1e-8
+
+
+def _check_loads(chain: Chain, method: str, got: Sequence[float], ref: Sequence[float]) -> None:
+    """Warns when a load of ``method`` differs from the certified banded one."""
+    worst, at = 0.0, -1
+    for i, (g, r) in enumerate(zip(got, ref)):
+        d = abs(g - r) / abs(r) if r != 0.0 else (0.0 if g == 0.0 else np.inf)
+        if d > worst:
+            worst, at = d, i
+    if worst > ACCURACY_RTOL:
+        which = "critical force" if at == 0 else f"load of mode {at + 1}"
+        warnings.warn(
+            f'method="{method}" gives {got[at]!r} for the {which} of this {chain.n}-link '
+            f"chain, the certified banded load is {ref[at]!r} (relative difference "
+            f'{worst:.2e}); method="banded" (the default) is exact to ~1e-15',
+            AccuracyWarning,
+            stacklevel=3,
+        )
 
 #: Rows per call into the core in :func:`critical_forces` (bounds memory, lets a progress
 #: bar advance between chunks).
@@ -34,7 +78,7 @@ def critical_force(chain: Chain, method: str = "auto") -> float:
     method : {"auto", "paper", "dense", "banded"}
         ``"paper"``: the paper's Algorithm 1 (eigenvalues of ``B^-1 A``); ``"dense"``: the
         symmetric-definite pencil, all modes, O(n^3); ``"banded"``: the lowest mode in O(n);
-        ``"auto"``: banded (the fastest at every n).
+        ``"auto"``: banded (the fastest and most accurate at every n).
 
     Returns
     -------
@@ -49,6 +93,14 @@ def critical_force(chain: Chain, method: str = "auto") -> float:
         For an unknown ``method``.
     ConvergenceError
         If an eigensolver fails (never a wrong number).
+    MemoryError
+        If ``"paper"`` or ``"dense"`` needs more memory than can be had (``n x n`` matrices).
+
+    Warns
+    -----
+    AccuracyWarning
+        If the ``"paper"`` or ``"dense"`` result differs from the certified banded load by
+        more than ``1e-8`` relative.
 
     Examples
     --------
@@ -58,7 +110,10 @@ def critical_force(chain: Chain, method: str = "auto") -> float:
     >>> round(cs.critical_force(cs.Chain.uniform(4), method="paper"), 4)  # paper Table 3
     0.924
     """
-    return _core.critical_force(chain, method)
+    f = _core.critical_force(chain, method)
+    if method in ("paper", "dense"):
+        _check_loads(chain, method, [f], [_core.critical_force(chain, "banded")])
+    return f
 
 
 def _mode(d: dict) -> Mode:
@@ -77,9 +132,11 @@ def buckling_modes(
     method : {"auto", "paper", "dense", "banded"}
         See :func:`critical_force`. Only ``"paper"`` fills ``eigenvalues``.
     count : int, optional
-        Number of modes (``1..n-1``). Default: every mode for ``"paper"``/``"dense"``, the
-        lowest for ``"banded"``; ``"auto"`` gives every mode (dense) up to 1000 links, the
-        lowest (banded) beyond.
+        Number of modes (``1..n-1``), lowest first. Default: every mode (``n - 1``), for
+        every method and every ``n``. ``"auto"`` and ``"banded"`` compute every load by dqds
+        on the bidiagonal form of the pencil (O(n^2), each load certified by Sturm counts to
+        ~1e-15 relative) and each shape by a twisted factorisation (O(n)); for a few modes of
+        a long chain pass ``count`` (O(n) per mode).
 
     Returns
     -------
@@ -88,6 +145,20 @@ def buckling_modes(
         ``transverse_reaction``, ``energy_factor``, ``half_waves``, ``signs``, ``label``,
         ``stable``), ``method`` and ``eigenvalues`` (paper only: the ``n + 1`` eigenvalues
         of ``B^-1 A``, ascending).
+
+    Raises
+    ------
+    MemoryError
+        If the result (``count x n`` angles) or the dense matrices do not fit in memory; the
+        message names ``n``, the bytes needed and ``count=``.
+    ConvergenceError
+        If an eigensolver fails (never a wrong number).
+
+    Warns
+    -----
+    AccuracyWarning
+        If a ``"paper"`` or ``"dense"`` load differs from the certified banded one by more
+        than ``1e-8`` relative.
 
     Examples
     --------
@@ -101,6 +172,9 @@ def buckling_modes(
     [-1.0822, -0.4337, -0.2841, 0.0, 0.0]
     """
     r = _core.buckling_modes(chain, method, count)
+    if method in ("paper", "dense"):
+        ref = _core.buckling_modes(chain, "banded", len(r["modes"]))["modes"]
+        _check_loads(chain, method, [m["load"] for m in r["modes"]], [m["load"] for m in ref])
     return BucklingAnalysis(
         critical_force=r["critical_force"],
         modes=tuple(_mode(m) for m in r["modes"]),

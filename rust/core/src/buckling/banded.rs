@@ -225,6 +225,19 @@ impl Banded {
         self.root(0, 0.0, hi, 0.0, 0).map(|r| r.0)
     }
 
+    /// The `j`-th load (0-based, ascending), certified, on its own (no other load needed):
+    /// Laguerre/bisection in the full Sturm bracket.
+    pub fn load(&mut self, lengths: &[f64], stiffness: &[f64], j: usize) -> Result<f64> {
+        self.tgk.setup(lengths, stiffness);
+        self.found.clear();
+        let zeros = passive_count(stiffness).saturating_sub(1);
+        if j < zeros {
+            return Ok(0.0);
+        }
+        let hi = self.tgk.upper;
+        self.root(j, 0.0, hi, 0.0, zeros).map(|r| r.0)
+    }
+
     /// The lowest `count` loads, ascending (zero for the mechanism modes of a mechanism).
     pub fn loads(&mut self, lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Vec<f64>> {
         self.tgk.setup(lengths, stiffness);
@@ -314,6 +327,67 @@ pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Buck
         eigenvalues: None,
         method: Method::Banded,
     })
+}
+
+/// Inverse-iteration shapes in node displacements `y` for what the twisted factorisation of
+/// [`super::spectrum`] leaves: the closed-form mechanism modes and shapes inside clusters of
+/// (nearly) equal loads.
+pub(crate) struct ShapeSolver {
+    sh: Shapes,
+}
+
+impl ShapeSolver {
+    pub(crate) fn new(lengths: &[f64], stiffness: &[f64]) -> Self {
+        let mut sh = Shapes::default();
+        sh.setup(lengths, stiffness);
+        ShapeSolver { sh }
+    }
+
+    /// `y` of the `j`-th zero-load mode, T-orthogonal to the previous ones.
+    pub(crate) fn mechanism(
+        &mut self,
+        lengths: &[f64],
+        stiffness: &[f64],
+        j: usize,
+    ) -> Option<Vec<f64>> {
+        if !self.sh.exact_mechanism_mode(lengths, stiffness, j) {
+            return None;
+        }
+        let y = self.sh.x.clone();
+        self.sh.push_found();
+        Some(y)
+    }
+
+    /// `y` of the shape at `load`, T-orthogonal to `found` (T-normalised pairs `(y, T y)`),
+    /// whose Rayleigh quotient is within `1e-6` of `load`; `None` when none converges.
+    pub(crate) fn shape(
+        &mut self,
+        lengths: &[f64],
+        stiffness: &[f64],
+        j: usize,
+        load: f64,
+        found: Vec<(Vec<f64>, Vec<f64>)>,
+    ) -> Option<Vec<f64>> {
+        let saved = std::mem::replace(&mut self.sh.found, found);
+        let mut res = None;
+        for tridiagonal in [true, false] {
+            let ok = if tridiagonal {
+                self.sh.tridiagonal_shape(lengths, stiffness, j, load)
+            } else {
+                self.sh.shape(lengths, j, load).is_ok()
+            };
+            if !ok {
+                continue;
+            }
+            let (num, den) = super::pencil::rayleigh_parts(lengths, stiffness, &self.sh.x);
+            if (num / den - load).abs() <= 1e-6 * load {
+                res = Some(self.sh.x.clone());
+                break;
+            }
+        }
+        self.sh.found = saved;
+        res
+    }
 }
 
 /// Deterministic pseudo-random numbers in `[-1, 1]` (a 64-bit LCG), so that start vectors

@@ -14,6 +14,7 @@ use nalgebra::{DMatrix, SymmetricEigen};
 use super::pencil::{joint_angles, rayleigh_parts, Pencil};
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::error::{Error, Result};
+use crate::{alloc, cancel};
 
 const MAX_SWEEPS: usize = 10_000;
 
@@ -53,6 +54,19 @@ pub fn analysis(
     count: Option<usize>,
 ) -> Result<BucklingAnalysis> {
     let n = lengths.len();
+    let m = n - 1;
+    // P, T, the two triangular solves, the eigenvectors and y: six m x m matrices. Probed
+    // at once so that a chain too long for them is an error, not an abort.
+    let cells = m
+        .checked_mul(m)
+        .and_then(|c| c.checked_mul(6))
+        .unwrap_or(usize::MAX / 8);
+    drop(alloc::try_with_capacity::<f64>(
+        "the dense pencil (use method=\"banded\")",
+        n,
+        cells,
+    )?);
+    cancel::check()?;
     let (p, t) = dense_pencil(lengths, stiffness);
     let chol = t
         .cholesky()
@@ -65,7 +79,6 @@ pub fn analysis(
         .solve_lower_triangular(&x.transpose())
         .ok_or_else(|| no_convergence("a triangular solve", n))?;
     // Symmetrise round-off.
-    let m = c.nrows();
     for i in 0..m {
         for j in (i + 1)..m {
             let v = 0.5 * (c[(i, j)] + c[(j, i)]);
@@ -73,8 +86,10 @@ pub fn analysis(
             c[(j, i)] = v;
         }
     }
+    cancel::check()?;
     let eig = SymmetricEigen::try_new(c, f64::EPSILON, MAX_SWEEPS)
         .ok_or_else(|| no_convergence("the symmetric eigensolver", n))?;
+    cancel::check()?;
     let z = eig.eigenvectors;
     let y_all = l
         .transpose()

@@ -9,7 +9,9 @@
 //! - [`Method::Paper`] ([`paper`]): Algorithm 1 as written, eigenvalues of `B^-1 A` (eq. 33-36).
 //! - [`Method::Dense`] ([`dense`]): the symmetric-definite pencil `P y = lambda T y` of
 //!   [`pencil`], all `n - 1` modes, O(n^3).
-//! - [`Method::Banded`] ([`banded`]): the lowest modes of the same pencil in O(n) each.
+//! - [`Method::Banded`]: the same pencil as the squared singular values of a bidiagonal,
+//!   to high relative accuracy: the lowest loads in O(n) each ([`banded`]), every load by
+//!   dqds in O(n^2) and every shape in O(n) ([`spectrum`]).
 //!
 //! [`batch`] runs the critical force of many chains in parallel.
 
@@ -19,6 +21,7 @@ pub mod bidiagonal;
 pub mod dense;
 pub mod paper;
 pub mod pencil;
+pub mod spectrum;
 
 use std::fmt;
 use std::str::FromStr;
@@ -32,15 +35,16 @@ pub use batch::{critical_forces, OnInvalid, RowError};
 /// Which solver computes the buckling loads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Method {
-    /// Dense below [`AUTO_CROSSOVER`] links, banded above (and banded for the critical force
-    /// alone wherever it is faster, which is every n; see [`critical_force`]).
+    /// Banded, the fastest and most accurate at every `n` (see [`critical_force`] and
+    /// [`buckling_modes`]).
     Auto,
     /// The paper's Algorithm 1 (eigenvalues of `B^-1 A`), for reproduction; also returns the
     /// `n + 1` eigenvalues.
     Paper,
     /// Dense symmetric-definite pencil, every mode.
     Dense,
-    /// Banded pencil, the lowest `count` modes in O(n) each.
+    /// Bidiagonal form of the pencil, to high relative accuracy: O(n) per mode for a few
+    /// modes, O(n^2) for all of them.
     Banded,
 }
 
@@ -78,17 +82,6 @@ impl FromStr for Method {
         }
     }
 }
-
-/// Number of links up to which [`Method::Auto`] uses the dense solver for
-/// [`buckling_modes`] with a `count`. Measured (`benches/bench_buckling.py`, release build):
-/// the banded solver is faster for `count = 1` at every `n` (0.0125 vs 0.0126 ms at n = 2,
-/// 0.0079 vs 0.0166 ms at n = 4, 0.046 vs 26.5 ms at n = 256) and more accurate (dense loses
-/// `~eps cond` of the assembled pencil), so only the trivial n = 2 stays dense.
-pub const AUTO_CROSSOVER: usize = 2;
-
-/// Largest chain for which [`Method::Auto`] with `count = None` returns every mode with the
-/// dense solver; longer chains get the lowest mode only (banded).
-pub const AUTO_ALL_MODES_MAX: usize = 1000;
 
 /// One buckling mode of a straight chain.
 #[derive(Debug, Clone, PartialEq)]
@@ -190,16 +183,18 @@ fn check_count(n: usize, count: Option<usize>) -> Result<Option<usize>> {
 
 /// Buckling modes of the straight `chain`, lowest load first.
 ///
-/// `count` limits the number of modes (`1..=n-1`); `None` means every mode for
-/// [`Method::Paper`] and [`Method::Dense`], the lowest one for [`Method::Banded`], and for
-/// [`Method::Auto`] every mode (dense) when `n <= AUTO_ALL_MODES_MAX`, else the lowest
-/// (banded). With `Some(c)`, `Auto` is dense for `n <= AUTO_CROSSOVER`, banded above.
+/// `count` limits the number of modes (`1..=n-1`); `None` means every mode, for every
+/// method and every `n`. [`Method::Auto`] is [`Method::Banded`] ([`spectrum::analysis`]:
+/// certified loads to ~1e-15 relative, shapes by twisted factorisation); `Paper` and `Dense`
+/// stay the paper's Algorithm 1 and the dense pencil, for reproduction.
 ///
 /// The chain's `initial_angles` are ignored: buckling concerns the straight chain with the
 /// same lengths and stiffnesses (as in `chainstiff.reference`).
 ///
-/// Errors: [`Error::InvalidInput`] for a bad `count`;
-/// [`Error::NoConvergence`] when an eigensolver fails (never a wrong number).
+/// Errors: [`Error::InvalidInput`] for a bad `count`; [`Error::OutOfMemory`] when the
+/// result (`count x n` angles, or the dense `n x n` matrices) cannot be allocated;
+/// [`Error::NoConvergence`] when an eigensolver fails (never a wrong number);
+/// [`Error::Interrupted`] on cancellation.
 pub fn buckling_modes(
     chain: &Chain,
     method: Method,
@@ -207,20 +202,12 @@ pub fn buckling_modes(
 ) -> Result<BucklingAnalysis> {
     let n = chain.n();
     let count = check_count(n, count)?;
-    let resolved = match method {
-        Method::Auto => match count {
-            None if n <= AUTO_ALL_MODES_MAX => Method::Dense,
-            None => Method::Banded,
-            Some(_) if n <= AUTO_CROSSOVER => Method::Dense,
-            Some(_) => Method::Banded,
-        },
-        m => m,
-    };
+    let _ = n;
     let (l, k) = (chain.lengths(), chain.stiffness());
-    match resolved {
+    match method {
         Method::Paper => paper::analysis(l, k, count),
         Method::Dense => dense::analysis(l, k, count),
-        _ => banded::analysis(l, k, count.unwrap_or(1)),
+        Method::Auto | Method::Banded => spectrum::analysis(l, k, count),
     }
 }
 

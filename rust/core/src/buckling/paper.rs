@@ -21,6 +21,7 @@ use nalgebra::{DMatrix, SVD};
 
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::error::{Error, Result};
+use crate::{alloc, cancel};
 
 const MAX_ITER: usize = 10_000;
 
@@ -65,6 +66,17 @@ pub fn analysis(
     count: Option<usize>,
 ) -> Result<BucklingAnalysis> {
     let n = lengths.len();
+    // A, B, B + sA, B^-1 A, its Schur form (two matrices) and one SVD per mode: probed at
+    // once so that a chain too long for them is an error, not an abort.
+    let cells = (n + 1)
+        .checked_mul(n + 1)
+        .and_then(|c| c.checked_mul(9))
+        .unwrap_or(usize::MAX / 8);
+    drop(alloc::try_with_capacity::<f64>(
+        "the matrices of Algorithm 1 (use method=\"banded\")",
+        n,
+        cells,
+    )?);
     let pow2 = |v: f64| 2f64.powi(v.log2().round() as i32);
     let lref = pow2(lengths.iter().sum::<f64>() / n as f64);
     let kref = pow2(stiffness.iter().fold(0.0f64, |m, &k| m.max(k)));
@@ -109,13 +121,23 @@ fn analysis_scaled(
     if !m.iter().all(|v| v.is_finite()) {
         return Err(no_convergence("the LU solve with B (non-finite)", n));
     }
+    cancel::check()?;
     let schur = m
         .try_schur(f64::EPSILON, MAX_ITER)
         .ok_or_else(|| no_convergence("the Schur decomposition of B^-1 A", n))?;
     let mut mu: Vec<f64> = schur.complex_eigenvalues().iter().map(|z| z.re).collect();
-    // The two structural zeros: the two of smallest magnitude.
+    // The two structural zeros: the two of smallest magnitude, a non-negative value first
+    // (every load is positive, so `mu = -1/P < 0`: a computed `mu >= 0` is round-off of a
+    // structural zero, even where a stiff mode's `mu` is as small as that round-off).
     let mut by_mag: Vec<usize> = (0..mu.len()).collect();
-    by_mag.sort_by(|&i, &j| mu[i].abs().total_cmp(&mu[j].abs()));
+    let key = |v: f64| {
+        if shift == 0.0 && v >= 0.0 {
+            -1.0 / (1.0 + v.abs())
+        } else {
+            v.abs()
+        }
+    };
+    by_mag.sort_by(|&i, &j| key(mu[i]).total_cmp(&key(mu[j])));
     for &i in by_mag.iter().take(2) {
         mu[i] = 0.0;
     }
@@ -140,6 +162,14 @@ fn analysis_scaled(
     if loads.len() != n - 1 || loads.iter().any(|p| !p.is_finite()) {
         return Err(no_convergence("the eigenvalue extraction", n));
     }
+    if loads[zeros.min(n - 1)..].iter().any(|&p| p <= 0.0) {
+        // Only a mechanism has zero loads: here round-off took one, and reporting 0.0 would
+        // call the chain a mechanism.
+        return Err(no_convergence(
+            "the eigenvalues of B^-1 A (a load was lost to round-off; method=\"banded\" is exact)",
+            n,
+        ));
+    }
     let mut eigenvalues: Vec<f64> = if shift == 0.0 {
         mu.clone()
     } else {
@@ -163,6 +193,7 @@ fn analysis_scaled(
     let mut modes: Vec<Mode> = Vec::with_capacity(take);
     let mut i = 0;
     while i < take {
+        cancel::check()?;
         // Cluster of equal loads starting at i.
         let p = loads[i];
         let mut r = 1;
