@@ -47,3 +47,72 @@ fn probe_against_banded() {
         assert_eq!(a.modes.len(), n - 1);
     }
 }
+
+/// The three chains where the dense pencil and Algorithm 1 lost the loads; every load from
+/// mpmath at 100 digits (`eigsy` of `L^-1 P L^-T`).
+#[test]
+fn issue_chains_every_load() {
+    let cases: [(&[f64], &[f64], &[f64]); 3] = [
+        (
+            &[1.0, 1e-8, 1.0, 1.0],
+            &[1.0; 4],
+            &[1.232408117810015, 2.4342585449677623, 200000000.99999997],
+        ),
+        (
+            &[1.0; 4],
+            &[1.0, 1.0, 1.0, 1e16],
+            &[1.181270695591156, 3.0687293044088437, 2.0000000000000004e16],
+        ),
+        (
+            &[1.0; 6],
+            &[1e-30, 1.0, 1.0, 1.0, 1.0, 1e30],
+            &[
+                0.2881113307447736,
+                1.1876290410779435,
+                2.4595553448804575,
+                3.564704283296826,
+                2.0000000000000006e30,
+            ],
+        ),
+    ];
+    for (l, k, want) in cases {
+        let a = spectrum::analysis(l, k, None).unwrap();
+        assert_eq!(a.modes.len(), want.len());
+        for (m, w) in a.modes.iter().zip(want) {
+            assert!(rel(m.load, *w) < 1e-12, "{l:?} {k:?}: {} vs {w}", m.load);
+            assert!(rel(m.energy_factor, *w) < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn two_links_and_mechanisms() {
+    // n = 2: 2k/L (passive base) and k2/L1 + k2/L2 + k1/L1^2 * ... from the closed form
+    let v = spectrum::loads(&[2.0, 0.5], &[0.0, 3.0], None).unwrap();
+    assert!(rel(v[0], 3.0 / 2.0 + 3.0 / 0.5) < 1e-15);
+    // three passive joints of five: two zero loads, then positive ones
+    let l = [1.0, 0.7, 1.3, 0.9, 1.1];
+    let k = [0.0, 1.0, 0.0, 2.0, 0.0];
+    let a = spectrum::analysis(&l, &k, None).unwrap();
+    assert_eq!(a.modes[0].load, 0.0);
+    assert_eq!(a.modes[1].load, 0.0);
+    assert!(a.modes[2].load > 0.0);
+    let want = Banded::new().loads(&l, &k, 4).unwrap();
+    for (m, w) in a.modes.iter().zip(&want) {
+        assert!(m.load == *w || rel(m.load, *w) < 1e-13);
+    }
+}
+
+#[test]
+fn too_many_modes_is_out_of_memory_not_an_abort() {
+    let n = 100_000;
+    let l = vec![1.0; n];
+    let k = vec![1.0; n];
+    let e = spectrum::analysis(&l, &k, None).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(e, chainstiff_core::Error::OutOfMemory { n: 100_000, .. }),
+        "{msg}"
+    );
+    assert!(msg.contains("count="), "{msg}");
+}

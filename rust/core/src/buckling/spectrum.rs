@@ -379,7 +379,7 @@ enum Step {
 fn dqds_step(q: &[f64], e: &[f64], qh: &mut [f64], eh: &mut [f64], tau: f64) -> Step {
     let n = q.len();
     let mut d = q[0] - tau;
-    if !(d >= 0.0) {
+    if d.is_nan() || d < 0.0 {
         return Step::Fail {
             last: n == 1,
             dn: d,
@@ -395,7 +395,7 @@ fn dqds_step(q: &[f64], e: &[f64], qh: &mut [f64], eh: &mut [f64], tau: f64) -> 
         dmin1 = dmin;
         dn1 = d;
         d = d * t - tau;
-        if !(d >= 0.0) {
+        if d.is_nan() || d < 0.0 {
             return Step::Fail {
                 last: i + 2 == n,
                 dn: d,
@@ -414,7 +414,7 @@ fn shift(q: &[f64], e: &[f64], dmin: f64, dn: f64) -> f64 {
         return 0.25 * dmin;
     }
     let mut b2 = e[n - 2] / q[n - 2];
-    if !(b2 <= 1.0) {
+    if b2.is_nan() || b2 > 1.0 {
         return 0.25 * dmin;
     }
     let mut a2 = b2;
@@ -544,6 +544,7 @@ pub fn loads(lengths: &[f64], stiffness: &[f64], count: Option<usize>) -> Result
             .ok_or_else(|| fail(n, "overflow in the Sturm sweep"))
     };
     let mut banded: Option<Banded> = None;
+    #[allow(clippy::needless_range_loop)] // v[j] is replaced in the loop
     for j in zeros..take {
         if j % 64 == 0 {
             cancel::check()?;
@@ -660,7 +661,8 @@ pub fn analysis(
         }
         sp.angles(lengths, &z, &mut q);
         let mut mode = make_mode(lengths, stiffness, alloc_copy(&q, n)?, None, load, j == 0);
-        if load > 0.0 && !((mode.energy_factor - load).abs() <= 1e-6 * load) {
+        let miss = (mode.energy_factor - load).abs();
+        if load > 0.0 && (miss.is_nan() || miss > 1e-6 * load) {
             return Err(fail(n, "the mode shape did not converge"));
         }
         if (mode.energy_factor - load).abs() > 1e-12 * load || !mode.energy_factor.is_finite() {
