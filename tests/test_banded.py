@@ -161,3 +161,20 @@ def test_long_clamped_column_mode():
     assert m.load == pytest.approx(20.19073, rel=1e-4)
     assert m.label == "U" and m.half_waves == 1
     assert m.energy_factor == pytest.approx(m.load, rel=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(chains(max_n=30, decades=12.0))
+def test_every_banded_load_matches_mpmath_twelve_decades(Lk):
+    # count=None: every load from dqds on the bidiagonal, each certified by Sturm counts
+    L, k = Lk
+    c = cs.Chain(L, k)
+    exact = mp_loads(L, k, len(L) - 1)
+    b = cs.buckling_modes(c)
+    assert len(b.modes) == len(L) - 1
+    for m, e in zip(b.modes, exact):
+        if e == 0.0 or e < 1e-30 * max(exact):
+            assert m.load == 0.0
+        else:
+            assert m.load == pytest.approx(e, rel=1e-12, abs=0)
+    assert b.critical_force == cs.critical_force(c)
