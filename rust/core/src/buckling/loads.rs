@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use super::banded::{self, Banded};
 use super::batch::{OnInvalid, RowError};
-use super::{buckling_modes, Method, Mode, AUTO_CROSSOVER};
+use super::{buckling_modes, Method, Mode};
 use crate::chain::{validate, Chain};
 use crate::error::{Error, Result};
 
@@ -66,10 +66,9 @@ fn label_code(label: &str) -> u8 {
     }
 }
 
-/// The solver [`super::buckling_modes`] uses for `method` with `Some(count)` on `n` links.
-fn resolve(method: Method, n: usize) -> Method {
+/// The solver [`super::buckling_modes`] uses for `method`: `Auto` is the banded solver.
+fn resolve(method: Method) -> Method {
     match method {
-        Method::Auto if n <= AUTO_CROSSOVER => Method::Dense,
         Method::Auto => Method::Banded,
         m => m,
     }
@@ -98,7 +97,7 @@ fn solve_row(
         loads.copy_from_slice(got);
         Ok(())
     };
-    match resolve(method, l.len()) {
+    match resolve(method) {
         Method::Banded => {
             let v = ws.loads(l, k, count)?;
             fill(loads, &v)?;

@@ -201,9 +201,7 @@ pub fn buckling_modes(
     method: Method,
     count: Option<usize>,
 ) -> Result<BucklingAnalysis> {
-    let n = chain.n();
-    let count = check_count(n, count)?;
-    let _ = n;
+    let count = check_count(chain.n(), count)?;
     let (l, k) = (chain.lengths(), chain.stiffness());
     match method {
         Method::Paper => paper::analysis(l, k, count),
