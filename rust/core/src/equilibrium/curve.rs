@@ -17,7 +17,7 @@ use nalgebra::Vector2;
 use rayon::prelude::*;
 
 use super::descent::constrained_min;
-use super::events::{jump_kind, quasi_buckling, Event, EventKind};
+use super::events::{jump_kind, segment_events, BranchPoint, Event, EventKind};
 use super::grid::{resolve_grid, solve_equilibria, GridOptions};
 use super::straight::lowest_mode;
 use super::{check_finite, check_reach, kkt, reduced, target, Kind};
@@ -160,9 +160,29 @@ struct Stable<'a> {
     events: Vec<Event>,
     mode1: Option<Mode>,
     straight0: bool,
+    /// States of the followed stable branches: `(segment, state)`; a jump or the bifurcation
+    /// starts a new segment.
+    nodes: Vec<(usize, BranchPoint)>,
+    seg: usize,
+}
+
+fn branch_point(chain: &Chain, d: f64, q: &[f64], f: Vector2<f64>) -> BranchPoint {
+    let label = equilibrium_label(chain.lengths(), q);
+    BranchPoint {
+        d,
+        k: curve_stiffness(chain, q, f, &label),
+        q: q.to_vec(),
+        f,
+        label,
+    }
 }
 
 impl Stable<'_> {
+    fn node(&mut self, s: &State) {
+        let p = branch_point(self.chain, s.d, &s.q, s.f);
+        self.nodes.push((self.seg, p));
+    }
+
     fn is_straight(&self, s: &State) -> bool {
         self.straight0 && s.q.iter().all(|v| v.abs() <= 1e-12)
     }
@@ -191,6 +211,7 @@ impl Stable<'_> {
         if results.is_empty() && c.n() <= 6 {
             if let Ok(grid) = resolve_grid(c, &GridOptions::default()) {
                 results = solve_equilibria(c, tgt, grid.as_ref())
+                    .unwrap_or_default()
                     .into_iter()
                     .filter(|(q, f)| reduced::classify(c, q, *f).0 == Kind::Min)
                     .collect();
@@ -203,6 +224,42 @@ impl Stable<'_> {
         Some(State { q, f, d })
     }
 
+    /// Bisection on `[st.d, bad]` (fixed `dy`) for the end of the stable branch: the state
+    /// moves to the last deflection where a KKT-tangent predictor and Newton corrector reach
+    /// a strict minimum close to the prediction, to `1e-12 sum L`.
+    fn bisect(&mut self, bad: f64, dy: f64) -> Result<()> {
+        let c = self.chain;
+        let n = c.n();
+        let tol = 1e-12 * c.total_length();
+        let mut hi = bad;
+        for _ in 0..80 {
+            crate::cancel::check()?;
+            if hi - self.st.d <= tol {
+                break;
+            }
+            let mid = 0.5 * (self.st.d + hi);
+            let t0 = target(c, self.st.d, dy);
+            let dt = target(c, mid, dy) - t0;
+            let (qp, fp, tmax) = match kkt::sensitivities(c, &self.st.q, self.st.f) {
+                Some((dq, df)) => {
+                    let tq = &dq * dt;
+                    let qp: Vec<f64> = (0..n).map(|i| self.st.q[i] + tq[i]).collect();
+                    let tmax = tq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                    (qp, self.st.f + df * dt, tmax)
+                }
+                None => (self.st.q.clone(), self.st.f, 0.0),
+            };
+            let ok = kkt::newton(c, target(c, mid, dy), &qp, fp, 30).filter(|(qn, fnew)| {
+                max_abs_diff(qn, &qp) <= 0.1 + 2.0 * tmax && reduced::is_min(c, qn, *fnew)
+            });
+            match ok {
+                Some((q, f)) => self.st = State { q, f, d: mid },
+                None => hi = mid,
+            }
+        }
+        Ok(())
+    }
+
     fn no_conv(what: String) -> Error {
         Error::NoConvergence {
             method: "stable continuation",
@@ -212,13 +269,14 @@ impl Stable<'_> {
         }
     }
 
-    fn step_to(&mut self, d: f64, ddy: f64, index: usize, dx_at: f64) -> Result<()> {
+    fn step_to(&mut self, d: f64, ddy: f64, index: usize) -> Result<()> {
         let c = self.chain;
         let n = c.n();
         let sum_l = c.total_length();
         let hmax = self.opts.hmax * sum_l;
         let hmin = self.opts.hmin * sum_l;
         loop {
+            crate::cancel::check()?;
             if (d - self.st.d).abs() <= 1e-15 && (ddy - self.cur_dy).abs() <= 1e-15 {
                 return Ok(());
             }
@@ -277,7 +335,7 @@ impl Stable<'_> {
                         self.events.push(Event {
                             kind: EventKind::Bifurcation,
                             index,
-                            dx: dx_at,
+                            dx: 0.0,
                             axial_load: m1.load,
                             stiffness_before: f64::INFINITY,
                             stiffness_after: curve_stiffness(c, &new.q, new.f, &la),
@@ -287,8 +345,12 @@ impl Stable<'_> {
                             label_after: la,
                         });
                     }
+                    let left = !self.is_straight(&new);
                     self.st = new;
                     self.cur_dy = dyn_;
+                    if left {
+                        self.seg += 1;
+                    }
                     break;
                 }
                 // predictor from the KKT tangent
@@ -322,18 +384,30 @@ impl Stable<'_> {
                     frac *= 0.5;
                     continue;
                 }
-                // stability lost (fold or bifurcation) within hmin: jump
+                // stability lost (fold or bifurcation) within hmin: locate the critical point
+                // on the branch by bisection (the last state that Newton reaches close to the
+                // prediction and that is a strict minimum), then jump
+                if hy == 0.0 {
+                    self.bisect(dn, dyn_)?;
+                }
+                let dstar = self.st.d;
+                let mut dj = if hy == 0.0 { (dstar + hmin).min(d) } else { dn };
+                if dj <= dstar {
+                    dj = dstar + hmin;
+                }
                 let lb = equilibrium_label(c.lengths(), &self.st.q);
                 let sb = curve_stiffness(c, &self.st.q, self.st.f, &lb);
                 let prev = self.st.clone();
-                let new = self.jump(&prev, dn, dyn_).ok_or_else(|| {
-                    Self::no_conv(format!("no stable equilibrium found near dx={dn}"))
+                let new = self.jump(&prev, dj, dyn_).ok_or_else(|| {
+                    Self::no_conv(format!("no stable equilibrium found near dx={dj}"))
                 })?;
+                self.node(&prev);
+                self.seg += 1;
                 let la = equilibrium_label(c.lengths(), &new.q);
                 self.events.push(Event {
                     kind: jump_kind(branch_continues),
                     index,
-                    dx: dn,
+                    dx: dstar,
                     axial_load: -prev.f.x,
                     stiffness_before: sb,
                     stiffness_after: curve_stiffness(c, &new.q, new.f, &la),
@@ -344,6 +418,8 @@ impl Stable<'_> {
                 });
                 self.st = new;
                 self.cur_dy = dyn_;
+                let st = self.st.clone();
+                self.node(&st);
                 break;
             }
         }
@@ -368,10 +444,14 @@ fn follow_stable(
         events: Vec::new(),
         mode1: None,
         straight0: chain.is_straight(),
+        nodes: Vec::new(),
+        seg: 0,
     };
     let mut rows = Vec::with_capacity(dxs.len());
     for (i, &d) in dxs.iter().enumerate() {
-        s.step_to(d, dy, i, d)?;
+        s.step_to(d, dy, i)?;
+        let st = s.st.clone();
+        s.node(&st);
         let label = equilibrium_label(chain.lengths(), &s.st.q);
         let stiffness = curve_stiffness(chain, &s.st.q, s.st.f, &label);
         rows.push(Row {
@@ -382,7 +462,86 @@ fn follow_stable(
             stable: true,
         });
     }
-    Ok((rows, s.events))
+    let mut events = s.events;
+    events.extend(branch_events(chain, &s.nodes, dxs, dy, opts)?);
+    Ok((rows, events))
+}
+
+/// The stable branch through `node`, evaluated at `d` (fixed `dy`) by continuation.
+fn eval_branch(
+    chain: &Chain,
+    nodes: &[BranchPoint],
+    d: f64,
+    dy: f64,
+    hmax: f64,
+) -> Result<Option<BranchPoint>> {
+    let Some(start) = nodes
+        .iter()
+        .min_by(|a, b| (a.d - d).abs().total_cmp(&(b.d - d).abs()))
+    else {
+        return Ok(None);
+    };
+    let t0 = target(chain, start.d, dy);
+    let t1 = target(chain, d, dy);
+    let hmin = 1e-9 * chain.total_length();
+    let Some((q, f)) = kkt::trace(chain, &start.q, start.f, t0, t1, hmax, hmin)? else {
+        return Ok(None);
+    };
+    if !reduced::is_min(chain, &q, f) {
+        return Ok(None);
+    }
+    Ok(Some(branch_point(chain, d, &q, f)))
+}
+
+/// Limit points and quasi-buckling events of the followed stable branches `(segment,
+/// state)` (straight states skipped), located on the continuous branches; `index` is the
+/// first sample at or after the event.
+fn branch_events(
+    chain: &Chain,
+    nodes: &[(usize, BranchPoint)],
+    dxs: &[f64],
+    dy: f64,
+    opts: &CurveOptions,
+) -> Result<Vec<Event>> {
+    let sum_l = chain.total_length();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < nodes.len() {
+        let seg = nodes[i].0;
+        let mut j = i;
+        while j < nodes.len() && nodes[j].0 == seg {
+            j += 1;
+        }
+        let mut pts: Vec<BranchPoint> = nodes[i..j]
+            .iter()
+            .filter(|(_, p)| p.label != "straight" && p.k.is_finite())
+            .map(|(_, p)| p.clone())
+            .collect();
+        pts.sort_by(|a, b| a.d.total_cmp(&b.d));
+        pts.dedup_by(|a, b| (a.d - b.d).abs() <= 1e-15 * sum_l);
+        i = j;
+        if pts.len() < 2 {
+            continue;
+        }
+        let hmax = opts.hmax * sum_l;
+        let eval = |d: f64| eval_branch(chain, &pts, d, dy, hmax);
+        let evs = segment_events(
+            &pts,
+            &eval,
+            opts.quasi_window * sum_l,
+            opts.quasi_ratio,
+            1e-4 * sum_l,
+            1e-10 * sum_l,
+        )?;
+        out.extend(evs);
+    }
+    for e in out.iter_mut() {
+        e.index = dxs
+            .iter()
+            .position(|&d| d >= e.dx - 1e-12 * sum_l)
+            .unwrap_or(dxs.len() - 1);
+    }
+    Ok(out)
 }
 
 /// Continuation of `(q, F)` from `d0` to `d1`: (whether it reaches the state `q1`, whether
@@ -437,7 +596,7 @@ fn follow_global(
         .par_iter()
         .map(|&d| {
             let t = target(chain, d, dy);
-            let eqs = super::grid::finish(chain, solve_equilibria(chain, t, grid.as_ref()));
+            let eqs = super::grid::finish(chain, solve_equilibria(chain, t, grid.as_ref())?);
             eqs.into_iter().next().ok_or_else(|| Error::NoConvergence {
                 method: "grid search",
                 iterations: 0,
@@ -496,7 +655,11 @@ fn follow_global(
         events.push(Event {
             kind,
             index: i,
-            dx: dxs[i],
+            dx: if kind == EventKind::Bifurcation {
+                0.0
+            } else {
+                dxs[i]
+            },
             axial_load: load,
             stiffness_before: p.stiffness,
             stiffness_after: r.stiffness,
@@ -506,6 +669,20 @@ fn follow_global(
             label_after: r.label.clone(),
         });
     }
+    let mut nodes = Vec::with_capacity(rows.len());
+    let mut seg = 0;
+    for (i, r) in rows.iter().enumerate() {
+        if events.iter().any(|e| e.index == i) {
+            seg += 1;
+        }
+        if r.stable {
+            nodes.push((seg, branch_point(chain, dxs[i], &r.q, r.f)));
+        } else {
+            seg += 1;
+        }
+    }
+    let more = branch_events(chain, &nodes, dxs, dy, opts)?;
+    events.extend(more);
     Ok((rows, events))
 }
 
@@ -608,24 +785,6 @@ pub fn force_deflection(
             }
         })
         .collect();
-    let breaks: Vec<usize> = events.iter().map(|e| e.index).collect();
-    let dx: Vec<f64> = dx_values.to_vec();
-    let stiff: Vec<f64> = points.iter().map(|p| p.stiffness).collect();
-    let stable: Vec<bool> = points.iter().map(|p| p.stable).collect();
-    let angles: Vec<Vec<f64>> = points.iter().map(|p| p.q.clone()).collect();
-    let labels: Vec<String> = points.iter().map(|p| p.label.clone()).collect();
-    let axial: Vec<f64> = points.iter().map(|p| -p.f.x).collect();
-    events.extend(quasi_buckling(
-        &dx,
-        &stiff,
-        &stable,
-        &angles,
-        &labels,
-        &axial,
-        opts.quasi_window * chain.total_length(),
-        opts.quasi_ratio,
-        &breaks,
-    ));
     events.sort_by(|a, b| a.index.cmp(&b.index).then(a.dx.total_cmp(&b.dx)));
     Ok(Curve {
         points,

@@ -19,16 +19,18 @@ pub enum EventKind {
     Buckling,
     Snap,
     QuasiBuckling,
+    LimitPoint,
 }
 
 impl EventKind {
-    /// `"bifurcation"`, `"buckling"`, `"snap"`, `"quasi-buckling"`.
+    /// `"bifurcation"`, `"buckling"`, `"snap"`, `"quasi-buckling"`, `"limit-point"`.
     pub fn as_str(self) -> &'static str {
         match self {
             EventKind::Bifurcation => "bifurcation",
             EventKind::Buckling => "buckling",
             EventKind::Snap => "snap",
             EventKind::QuasiBuckling => "quasi-buckling",
+            EventKind::LimitPoint => "limit-point",
         }
     }
 }
@@ -66,101 +68,197 @@ pub fn jump_kind(branch_continues: bool) -> EventKind {
     }
 }
 
-/// Quasi-buckling events of a curve: stable stretches (not crossing a point in `breaks`, the
-/// indices of jump events) where the stiffness falls from `s_i > 0` to `<= s_i / ratio`
-/// within `window` of dx. Consecutive flagged points form one collapse, recorded at the
-/// steepest fall; before/after are taken half a window either side of it.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn quasi_buckling(
-    dx: &[f64],
-    stiff: &[f64],
-    stable: &[bool],
-    angles: &[Vec<f64>],
-    labels: &[String],
-    axial: &[f64],
-    window: f64,
-    ratio: f64,
-    breaks: &[usize],
-) -> Vec<Event> {
-    let m = dx.len();
-    let is_brk = |i: usize| breaks.contains(&i);
-    let mut flag = vec![false; m];
-    let mut flag_ok: Vec<bool> = (0..m).map(|i| stable[i] && stiff[i].is_finite()).collect();
-    for &b in breaks {
-        if b < m {
-            flag_ok[b] = false;
+/// A state of a stable branch: deflection, angles, force, tangent stiffness, label.
+#[derive(Debug, Clone)]
+pub(crate) struct BranchPoint {
+    pub d: f64,
+    pub q: Vec<f64>,
+    pub f: nalgebra::Vector2<f64>,
+    pub k: f64,
+    pub label: String,
+}
+
+/// The continuous stable branch `d -> state` (`None` where it cannot be followed).
+pub(crate) type BranchFn<'a> = dyn Fn(f64) -> crate::Result<Option<BranchPoint>> + 'a;
+
+/// Root of `g` on `[a, b]` (`g(a) > 0 >= g(b)`) by the Illinois variant of regula falsi,
+/// to `tol` in the abscissa; `g` returning `None` counts as `<= 0`.
+fn illinois(
+    g: &dyn Fn(f64) -> crate::Result<Option<f64>>,
+    mut a: f64,
+    mut b: f64,
+    mut ga: f64,
+    mut gb: f64,
+    tol: f64,
+) -> crate::Result<f64> {
+    let mut side = 0i32;
+    for _ in 0..200 {
+        crate::cancel::check()?;
+        if (b - a).abs() <= tol {
+            break;
         }
-    }
-    for i in 0..m {
-        let si = stiff[i];
-        if !(stable[i] && si.is_finite() && si > 0.0) {
-            continue;
-        }
-        let mut j = i + 1;
-        while j < m && dx[j] - dx[i] <= window + 1e-12 {
-            if is_brk(j) || !(stable[j] && stiff[j].is_finite()) {
-                break;
-            }
-            if stiff[j] <= si / ratio {
-                for f in flag.iter_mut().take(j + 1).skip(i) {
-                    *f = true;
-                }
-            }
-            j += 1;
-        }
-    }
-    let half = 0.5 * window + 1e-12;
-    let mut events = Vec::new();
-    let mut i = 0;
-    while i < m {
-        if !flag[i] {
-            i += 1;
-            continue;
-        }
-        let mut j = i;
-        while j + 1 < m && flag[j + 1] && !is_brk(j + 1) {
-            j += 1;
-        }
-        let s = if j > i {
-            let mut best = f64::INFINITY;
-            let mut bi = i;
-            for t in i..j {
-                let slope = (stiff[t + 1] - stiff[t]) / (dx[t + 1] - dx[t]);
-                if slope < best {
-                    best = slope;
-                    bi = t;
-                }
-            }
-            bi + 1
+        let mut c = if ga.is_finite() && gb.is_finite() && ga != gb {
+            (a * gb - b * ga) / (gb - ga)
         } else {
-            i
+            0.5 * (a + b)
         };
-        let (mut lo, mut hi) = (i, j);
-        while lo > 0 && flag_ok[lo - 1] && dx[s] - dx[lo - 1] <= half {
-            lo -= 1;
+        if !(c > a && c < b) {
+            c = 0.5 * (a + b);
         }
-        while lo < s && dx[s] - dx[lo] > half {
-            lo += 1;
+        let gc = g(c)?.unwrap_or(f64::NEG_INFINITY);
+        if gc > 0.0 {
+            a = c;
+            ga = gc;
+            if side == 1 {
+                gb *= 0.5;
+            }
+            side = 1;
+        } else {
+            b = c;
+            gb = if gc.is_finite() { gc } else { -ga.abs() };
+            if side == -1 {
+                ga *= 0.5;
+            }
+            side = -1;
         }
-        while hi + 1 < m && flag_ok[hi + 1] && dx[hi + 1] - dx[s] <= half {
-            hi += 1;
-        }
-        while hi > s && dx[hi] - dx[s] > half {
-            hi -= 1;
-        }
-        events.push(Event {
-            kind: EventKind::QuasiBuckling,
-            index: s,
-            dx: dx[s],
-            axial_load: axial[s],
-            stiffness_before: stiff[lo],
-            stiffness_after: stiff[hi],
-            q_before: angles[lo].clone(),
-            q_after: angles[hi].clone(),
-            label_before: labels[lo].clone(),
-            label_after: labels[hi].clone(),
-        });
-        i = j + 1;
     }
-    events
+    Ok(0.5 * (a + b))
+}
+
+/// Maximum of `s` on `[a, b]` by golden-section search to `tol` in the abscissa.
+fn golden_max(
+    s: &dyn Fn(f64) -> crate::Result<f64>,
+    mut a: f64,
+    mut b: f64,
+    tol: f64,
+) -> crate::Result<f64> {
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let mut x1 = b - r * (b - a);
+    let mut x2 = a + r * (b - a);
+    let (mut f1, mut f2) = (s(x1)?, s(x2)?);
+    while (b - a).abs() > tol {
+        crate::cancel::check()?;
+        if f1 >= f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - r * (b - a);
+            f1 = s(x1)?;
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + r * (b - a);
+            f2 = s(x2)?;
+        }
+    }
+    Ok(0.5 * (a + b))
+}
+
+fn event_at(kind: EventKind, at: &BranchPoint, before: &BranchPoint, after: &BranchPoint) -> Event {
+    Event {
+        kind,
+        index: 0,
+        dx: at.d,
+        axial_load: -at.f.x,
+        stiffness_before: before.k,
+        stiffness_after: after.k,
+        q_before: before.q.clone(),
+        q_after: after.q.clone(),
+        label_before: before.label.clone(),
+        label_after: after.label.clone(),
+    }
+}
+
+/// Limit points and quasi-buckling events of one stable branch segment, located on the
+/// continuous branch `eval` (`nodes`: its sampled states, `d` increasing, all on the branch).
+/// `index` of the events is left 0 (set by the caller). `w` is the window `quasi_window *
+/// sum L`, `h` the finite-difference step of the stiffness rate, `tol` the location tolerance.
+///
+/// - `limit-point`: the tangent stiffness `k_t = d axial_load / d dx` crosses zero from
+///   above between two nodes; located by Illinois on `k_t(d)`. A force maximum under
+///   displacement control: under force control the chain snaps there.
+/// - `quasi-buckling`: a knee of the branch. The fall rate `s(d) = -k_t'(d)` (central
+///   differences of `k_t` on the branch) has an interior local maximum `d*` (refined by
+///   golden-section search between the neighbours of the sampled maximum), and across the
+///   window `[d* - w/2, d* + w/2]` (clamped to the segment) the stiffness collapses by at
+///   least `ratio` while staying positive: `k_t(d* - w/2) >= ratio k_t(d* + w/2) > 0`,
+///   `k_t(d*) > 0`. Scale-free (a ratio of stiffnesses, a window relative to the chain
+///   length); a fall through zero is a limit point, not a quasi-buckling.
+pub(crate) fn segment_events(
+    nodes: &[BranchPoint],
+    eval: &BranchFn<'_>,
+    w: f64,
+    ratio: f64,
+    h: f64,
+    tol: f64,
+) -> crate::Result<Vec<Event>> {
+    let mut out = Vec::new();
+    let m = nodes.len();
+    if m < 2 {
+        return Ok(out);
+    }
+    let (lo, hi) = (nodes[0].d, nodes[m - 1].d);
+    let at = |d: f64| -> crate::Result<Option<BranchPoint>> { eval(d.clamp(lo, hi)) };
+    let kof = |d: f64| -> crate::Result<Option<f64>> { Ok(at(d)?.map(|p| p.k)) };
+    // limit points
+    for i in 0..m - 1 {
+        let (ka, kb) = (nodes[i].k, nodes[i + 1].k);
+        if ka.is_finite() && kb.is_finite() && ka > 0.0 && kb <= 0.0 {
+            let d = illinois(&kof, nodes[i].d, nodes[i + 1].d, ka, kb, tol)?;
+            if let (Some(p), Some(b), Some(a)) = (at(d)?, at(d - 0.5 * w)?, at(d + 0.5 * w)?) {
+                out.push(event_at(EventKind::LimitPoint, &p, &b, &a));
+            }
+        }
+    }
+    // knees: local maxima of the fall rate
+    let rate = |d: f64| -> crate::Result<f64> {
+        if d - h < lo || d + h > hi {
+            return Ok(f64::NAN);
+        }
+        match (kof(d + h)?, kof(d - h)?) {
+            (Some(kp), Some(km)) => Ok(-(kp - km) / (2.0 * h)),
+            _ => Ok(f64::NAN),
+        }
+    };
+    let mut s = Vec::with_capacity(m);
+    for p in nodes {
+        crate::cancel::check()?;
+        s.push(rate(p.d)?);
+    }
+    let mut knees: Vec<f64> = Vec::new();
+    for i in 1..m - 1 {
+        let (sl, si, sr) = (s[i - 1], s[i], s[i + 1]);
+        if !(sl.is_finite() && si.is_finite() && sr.is_finite() && si > 0.0) {
+            continue;
+        }
+        if !(si >= sl && si > sr) {
+            continue;
+        }
+        // cheap prefilter at the sample (the located knee is within a sample spacing)
+        let d = nodes[i].d;
+        let (Some(kb), Some(ka)) = (kof(d - 0.5 * w)?, kof(d + 0.5 * w)?) else {
+            continue;
+        };
+        if !(kb >= 0.5 * ratio * ka) {
+            continue;
+        }
+        let neg = |x: f64| -> crate::Result<f64> {
+            let v = rate(x)?;
+            Ok(if v.is_finite() { v } else { f64::NEG_INFINITY })
+        };
+        let dstar = golden_max(&neg, nodes[i - 1].d, nodes[i + 1].d, tol)?;
+        if knees.iter().any(|&k| (k - dstar).abs() <= 1e3 * tol) {
+            continue;
+        }
+        let (Some(p), Some(b), Some(a)) = (at(dstar)?, at(dstar - 0.5 * w)?, at(dstar + 0.5 * w)?)
+        else {
+            continue;
+        };
+        if p.k > 0.0 && a.k > 0.0 && b.k >= ratio * a.k {
+            knees.push(dstar);
+            out.push(event_at(EventKind::QuasiBuckling, &p, &b, &a));
+        }
+    }
+    Ok(out)
 }

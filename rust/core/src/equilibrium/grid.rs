@@ -8,9 +8,14 @@ use std::f64::consts::PI;
 use nalgebra::Vector2;
 
 use super::{check_finite, check_reach, kkt, reduced, target, Equilibrium};
+use crate::alloc::try_filled;
+use crate::buckling::{self, Method};
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 use crate::kinematics::tip;
+
+/// Grid points between two cancellation checks.
+const SLAB: usize = 1 << 16;
 
 /// Options of the grid search.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,7 +67,7 @@ pub(crate) struct Grid {
 }
 
 impl Grid {
-    pub(crate) fn new(chain: &Chain, g: usize, span: f64) -> Self {
+    pub(crate) fn new(chain: &Chain, g: usize, span: f64) -> Result<Self> {
         let n = chain.n();
         let m = n - 2;
         let q0 = chain.initial_angles();
@@ -82,11 +87,14 @@ impl Grid {
             })
             .collect();
         let total = g.pow(m as u32);
-        let mut px = vec![0.0; total];
-        let mut py = vec![0.0; total];
-        let mut thm = vec![0.0; total];
+        let mut px = try_filled("the grid of node positions", n, total, 0.0)?;
+        let mut py = try_filled("the grid of node positions", n, total, 0.0)?;
+        let mut thm = try_filled("the grid of link angles", n, total, 0.0)?;
         let mut idx = vec![0usize; m];
         for p in 0..total {
+            if p % SLAB == 0 {
+                crate::cancel::check()?;
+            }
             let (mut th, mut x, mut y) = (0.0, 0.0, 0.0);
             for a in 0..m {
                 th += axes[a][idx[a]];
@@ -105,14 +113,14 @@ impl Grid {
                 idx[a] = 0;
             }
         }
-        Grid {
+        Ok(Grid {
             m,
             g,
             axes,
             px,
             py,
             thm,
-        }
+        })
     }
 
     /// The full angles of grid point `p` on elbow branch `sgn`, or `None` if unreachable.
@@ -151,7 +159,7 @@ impl Grid {
     }
 
     /// Candidate starting points (full angles) for Newton, both elbow branches.
-    pub(crate) fn candidates(&self, chain: &Chain, t: Vector2<f64>) -> Vec<Vec<f64>> {
+    pub(crate) fn candidates(&self, chain: &Chain, t: Vector2<f64>) -> Result<Vec<Vec<f64>>> {
         let (m, g) = (self.m, self.g);
         let total = self.px.len();
         let k = chain.stiffness();
@@ -162,7 +170,7 @@ impl Grid {
             stride[a] = stride[a + 1] * g;
         }
         // partial energy of the scanned angles
-        let mut epart = vec![0.0; total];
+        let mut epart = try_filled("the grid energies", n, total, 0.0)?;
         {
             let mut idx = vec![0usize; m];
             for e in epart.iter_mut() {
@@ -183,9 +191,12 @@ impl Grid {
         }
         let coord = |p: usize, a: usize| (p / stride[a]) % g;
         let mut out = Vec::new();
-        let mut e = vec![f64::NAN; total];
-        let mut grads = vec![vec![f64::NAN; total]; m];
-        let mut gn = vec![f64::NAN; total];
+        let mut e = try_filled("the grid energies", n, total, f64::NAN)?;
+        let mut grads = Vec::with_capacity(m);
+        for _ in 0..m {
+            grads.push(try_filled("the grid energy gradients", n, total, f64::NAN)?);
+        }
+        let mut gn = try_filled("the grid energy gradients", n, total, f64::NAN)?;
         for sgn in [1.0, -1.0] {
             for p in 0..total {
                 e[p] = match self.last_two(chain, p, sgn, t) {
@@ -236,6 +247,9 @@ impl Grid {
                 .collect();
             let ncell = (g - 1).pow(m as u32);
             for c in 0..ncell {
+                if c % SLAB == 0 {
+                    crate::cancel::check()?;
+                }
                 // lower corner of cell c (C order over (g-1)^m)
                 let mut rest = c;
                 let mut base = 0;
@@ -283,6 +297,7 @@ impl Grid {
                 }
             }
             // strict local extrema against the axis neighbours (unreachable ones ignored)
+            crate::cancel::check()?;
             for p in 0..total {
                 let ep = e[p];
                 if !ep.is_finite() {
@@ -310,20 +325,81 @@ impl Grid {
                 }
             }
         }
-        out
+        Ok(out)
     }
 }
 
-/// Polished, merged equilibria `(q, F)` at `target`, in discovery order. `grid` is `None` only
-/// for `n == 2`.
+/// Starting points from the buckling modes, for the small deflections that the grid cannot
+/// resolve (all equilibria of a straight chain lie within `O(sqrt dx)` of the straight shape).
+///
+/// The end shortening of mode `i` at amplitude `a` is `dx ~ a^2 S_i / 2`,
+/// `S_i = sum_s L_s theta_s^2` (`theta` the absolute angles of the mode shape), so mode `i`
+/// seeds Newton at `q0 ± a w_i`, `F = (-P_i, ± a fy_i)` with `a = sqrt(2 dx / S_i)`. A
+/// straight chain's `2(n - 1)` post-buckling branches are also followed from
+/// `d_s = min(dx, 1e-4 sum L)` (where the seeds are accurate) to the target by continuation;
+/// a bent chain's unloaded branch is followed from `(q0, F = 0)` at `dx = 0`.
+fn mode_seeds(chain: &Chain, t: Vector2<f64>, dx: f64) -> Result<Vec<(Vec<f64>, Vector2<f64>)>> {
+    let sum_l = chain.total_length();
+    let q0 = chain.initial_angles();
+    let t0 = target(chain, 0.0, 0.0);
+    let mut out = Vec::new();
+    let (hmax, hmin) = (0.01 * sum_l, 1e-7 * sum_l);
+    if !chain.is_straight() {
+        if let Some(s) = kkt::trace(chain, q0, Vector2::zeros(), t0, t, hmax, hmin)? {
+            out.push(s);
+        }
+    }
+    let Ok(analysis) = buckling::buckling_modes(chain, Method::Banded, Some(chain.n() - 1)) else {
+        return Ok(out);
+    };
+    let amp = |d: f64, w: &[f64]| {
+        let mut th = 0.0;
+        let mut s2 = 0.0;
+        for (l, qj) in chain.lengths().iter().zip(w) {
+            th += qj;
+            s2 += l * th * th;
+        }
+        (2.0 * d.max(0.0) / s2.max(1e-300)).sqrt()
+    };
+    let d_s = dx.min(1e-4 * sum_l);
+    for m in &analysis.modes {
+        crate::cancel::check()?;
+        for sg in [1.0, -1.0] {
+            // direct seed at the target's own amplitude
+            let a = sg * amp(dx, &m.angles);
+            let qs: Vec<f64> = q0.iter().zip(&m.angles).map(|(q, w)| q + a * w).collect();
+            let fs = Vector2::new(-m.load, a * m.transverse_reaction);
+            if let Some(s) = kkt::newton(chain, t, &qs, fs, 60) {
+                out.push(s);
+            }
+            // a straight chain's branch, from d_s to the target
+            if chain.is_straight() && d_s > 0.0 && dx > d_s {
+                let a = sg * amp(d_s, &m.angles);
+                let ts = target(chain, d_s, 0.0);
+                let qs: Vec<f64> = m.angles.iter().map(|w| a * w).collect();
+                let fs = Vector2::new(-m.load, a * m.transverse_reaction);
+                if let Some((q1, f1)) = kkt::newton(chain, ts, &qs, fs, 60) {
+                    if let Some(s) = kkt::trace(chain, &q1, f1, ts, t, hmax, hmin)? {
+                        out.push(s);
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Polished, merged equilibria `(q, F)` at `target`, in discovery order: the grid's candidates
+/// (`grid` is `None` only for `n == 2`) and, for `n > 2`, the buckling-mode seeds of
+/// [`mode_seeds`].
 pub(crate) fn solve_equilibria(
     chain: &Chain,
     t: Vector2<f64>,
     grid: Option<&Grid>,
-) -> Vec<(Vec<f64>, Vector2<f64>)> {
+) -> Result<Vec<(Vec<f64>, Vector2<f64>)>> {
     let n = chain.n();
     let mut starts: Vec<Vec<f64>> = match grid {
-        Some(gr) => gr.candidates(chain, t),
+        Some(gr) => gr.candidates(chain, t)?,
         None => {
             let gr = Grid {
                 m: 0,
@@ -339,29 +415,39 @@ pub(crate) fn solve_equilibria(
                 .collect()
         }
     };
-    if n > 2 && (tip(chain, chain.initial_angles()) - t).norm() <= 1e-14 * chain.total_length() {
+    let p0 = tip(chain, chain.initial_angles());
+    if n > 2 && (p0 - t).norm() <= 1e-14 * chain.total_length() {
         starts.push(chain.initial_angles().to_vec());
     }
     let mut found: Vec<(Vec<f64>, Vector2<f64>)> = Vec::new();
+    let push = |found: &mut Vec<(Vec<f64>, Vector2<f64>)>, qs: Vec<f64>, fs| {
+        let dup = found.iter().any(|(q2, _)| {
+            qs.iter()
+                .zip(q2)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))
+                < MERGE_TOL
+        });
+        if !dup {
+            found.push((qs, fs));
+        }
+    };
     for q in starts {
+        crate::cancel::check()?;
         if !q.iter().all(|v| v.is_finite()) {
             continue;
         }
         let sums = crate::kinematics::LinkSums::new(chain.lengths(), &q);
         let f = kkt::lsq_force(chain, &sums, &q);
         if let Some((qs, fs)) = kkt::newton(chain, t, &q, f, 60) {
-            let dup = found.iter().any(|(q2, _)| {
-                qs.iter()
-                    .zip(q2)
-                    .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))
-                    < MERGE_TOL
-            });
-            if !dup {
-                found.push((qs, fs));
-            }
+            push(&mut found, qs, fs);
         }
     }
-    found
+    if n > 2 {
+        for (qs, fs) in mode_seeds(chain, t, p0.x - t.x)? {
+            push(&mut found, qs, fs);
+        }
+    }
+    Ok(found)
 }
 
 /// Builds, classifies and sorts: energy ascending; symmetric twins (equal energy within
@@ -441,16 +527,40 @@ pub(crate) fn resolve_grid(chain: &Chain, opts: &GridOptions) -> Result<Option<G
             format!("gives {total:.3e} grid points for n={n}: at most 5e7 are allowed"),
         ));
     }
-    Ok(Some(Grid::new(chain, g, opts.span)))
+    Ok(Some(Grid::new(chain, g, opts.span)?))
 }
 
 /// All equilibria found at the tip displacement `(dx, dy)` (target `tip(q0) + (-dx, dy)`),
 /// lowest energy first, classified by the inertia of `Z^T H Z`. `n <= 6`.
+///
+/// Never silently empty: [`Error::NoConvergence`] when no equilibrium is found (every
+/// reachable target has at least the energy minimum), and, for a straight chain at `dx > 0`,
+/// `dy = 0`, when fewer than its `2(n - 1)` post-buckling equilibria are found.
 pub fn equilibria(chain: &Chain, dx: f64, dy: f64, opts: &GridOptions) -> Result<Vec<Equilibrium>> {
     check_finite("dx", dx)?;
     check_finite("dy", dy)?;
     let grid = resolve_grid(chain, opts)?;
     let t = target(chain, dx, dy);
     check_reach(chain, t)?;
-    Ok(finish(chain, solve_equilibria(chain, t, grid.as_ref())))
+    let eqs = finish(chain, solve_equilibria(chain, t, grid.as_ref())?);
+    let n = chain.n();
+    let g = grid.as_ref().map_or(1, |g| g.g);
+    let want = if chain.is_straight() && dx > 0.0 && dy == 0.0 && n > 2 {
+        2 * (n - 1)
+    } else {
+        1
+    };
+    if eqs.len() < want {
+        return Err(Error::NoConvergence {
+            method: "grid search",
+            iterations: 0,
+            residual: f64::NAN,
+            hint: format!(
+                "found {} of the at least {want} equilibria at dx={dx}, dy={dy}: the grid \
+                 ({g} points per angle) cannot resolve this case; try a finer grid",
+                eqs.len()
+            ),
+        });
+    }
+    Ok(eqs)
 }

@@ -197,3 +197,62 @@ pub fn tip_stiffness(chain: &Chain, q: &[f64], fx: f64, fy: f64) -> Result<Matri
     super::check_finite("fy", fy)?;
     Ok(kkt_stiffness(chain, q, Vector2::new(fx, fy)))
 }
+
+/// Follows the equilibrium `(q, F)` at the target `t0` along the straight target path
+/// `t0 -> t1` by continuation: tangent predictor `[dq; dF] = M^{-1} [0; dt]`, Newton corrector,
+/// steps of at most `hmax` (tip distance), halved down to `hmin` where the corrector fails or
+/// jumps (`max |q - q_pred| > 0.1 + 2 |dq_pred|`). `None` when the branch cannot be followed
+/// (it ends at a fold of the path, or leaves the corrector's reach).
+pub(crate) fn trace(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+    t0: Vector2<f64>,
+    t1: Vector2<f64>,
+    hmax: f64,
+    hmin: f64,
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+    let n = chain.n();
+    let dist = (t1 - t0).norm();
+    let mut s = 0.0f64;
+    let mut q = q.to_vec();
+    let mut f = f;
+    let mut h = if dist > 0.0 {
+        (hmax / dist).min(1.0)
+    } else {
+        1.0
+    };
+    let smin = if dist > 0.0 { hmin / dist } else { 1.0 };
+    while s < 1.0 {
+        crate::cancel::check()?;
+        let sn = (s + h).min(1.0);
+        let ta = t0 + (t1 - t0) * s;
+        let tb = t0 + (t1 - t0) * sn;
+        let dt = tb - ta;
+        let (qp, fp, tmax) = match sensitivities(chain, &q, f) {
+            Some((dq, df)) => {
+                let tq = &dq * dt;
+                let tmax = tq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                ((0..n).map(|i| q[i] + tq[i]).collect(), f + df * dt, tmax)
+            }
+            None => (q.clone(), f, 0.0),
+        };
+        let next = newton(chain, tb, &qp, fp, 30).filter(|(qn, _)| {
+            qn.iter()
+                .zip(&qp)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))
+                <= 0.1 + 2.0 * tmax
+        });
+        match next {
+            Some((qn, fnew)) => {
+                q = qn;
+                f = fnew;
+                s = sn;
+                h = (2.0 * h).min(if dist > 0.0 { hmax / dist } else { 1.0 });
+            }
+            None if h > smin => h *= 0.5,
+            None => return Ok(None),
+        }
+    }
+    Ok(Some((q, f)))
+}
