@@ -167,3 +167,41 @@ def test_equilibria_agree_with_reference(case):
         w = reduced_hessian_eigs(chain.lengths, chain.stiffness, e.angles, (e.fx, e.fy))
         if e.stable:
             assert np.all(w > 0)
+
+
+def test_straight_chain_small_dx_loads_tend_to_the_buckling_loads():
+    # the bridge between the energy method and the eigenvalue method: at dx -> 0 the 2(n-1)
+    # post-buckling equilibria carry the buckling loads (independent NumPy twin's modes)
+    ref = cs.reference
+    c = cs.Chain.uniform(4)
+    want = sorted(m.load for m in ref.buckling_modes(c).modes)
+    assert want == pytest.approx([0.9240275912959, 2.3056577277296, 3.5203146809745], rel=1e-10)
+    eqs = cs.equilibria(c, 1e-6)
+    assert len(eqs) == 6
+    loads = sorted(e.axial_load for e in eqs)
+    for i, w in enumerate(want):
+        assert loads[2 * i] == pytest.approx(w, rel=1e-5)
+        assert loads[2 * i + 1] == pytest.approx(w, rel=1e-5)
+    # two mirror shapes per load
+    for e in eqs:
+        assert min(np.abs(f.angles + e.angles).max() for f in eqs) < 1e-9
+
+
+@pytest.mark.parametrize("n, dxs", [(3, [1e-9, 1e-3]), (4, [1e-3, 1e-6]),
+                                    (6, [1e-4, 0.01, 0.03])])
+def test_straight_chain_equilibria_never_empty(n, dxs):
+    c = cs.Chain.uniform(n)
+    for dx in dxs:
+        eqs = cs.equilibria(c, dx)
+        assert len(eqs) >= 2 * (n - 1)
+        for e in eqs:
+            assert e.dx == pytest.approx(dx, abs=1e-11 * n)
+    cv = cs.force_deflection(c, np.linspace(0, 0.03, 4), follow="global")
+    assert cv.events[0].kind == "bifurcation" and cv.events[0].dx == 0.0
+
+
+def test_bent_chain_small_dx_keeps_the_unloaded_branch():
+    c = cs.Chain([1] * 4, [1] * 4, [0.01, -0.02, 0.01, 0.0])
+    eqs = cs.equilibria(c, 1e-7)
+    near = min(eqs, key=lambda e: np.abs(e.angles - c.initial_angles).max())
+    assert np.abs(near.angles - c.initial_angles).max() < 1e-3 and near.stable

@@ -212,12 +212,14 @@ pub(crate) fn segment_events(
         }
     }
     // knees: local maxima of the fall rate
+    // central differences, one-sided within `h` of the segment's ends
     let rate = |d: f64| -> crate::Result<f64> {
-        if d - h < lo || d + h > hi {
+        let (a, b) = ((d - h).max(lo), (d + h).min(hi));
+        if b - a < h {
             return Ok(f64::NAN);
         }
-        match (kof(d + h)?, kof(d - h)?) {
-            (Some(kp), Some(km)) => Ok(-(kp - km) / (2.0 * h)),
+        match (kof(b)?, kof(a)?) {
+            (Some(kp), Some(km)) => Ok(-(kp - km) / (b - a)),
             _ => Ok(f64::NAN),
         }
     };
@@ -227,11 +229,19 @@ pub(crate) fn segment_events(
         s.push(rate(p.d)?);
     }
     let mut knees: Vec<f64> = Vec::new();
-    for i in 1..m - 1 {
-        let (sl, si, sr) = (s[i - 1], s[i], s[i + 1]);
-        if !(sl.is_finite() && si.is_finite() && sr.is_finite() && si > 0.0) {
+    for i in 0..m {
+        let si = s[i];
+        let sl = if i > 0 { s[i - 1] } else { f64::NEG_INFINITY };
+        let sr = if i + 1 < m {
+            s[i + 1]
+        } else {
+            f64::NEG_INFINITY
+        };
+        if !(si.is_finite() && si > 0.0 && !sl.is_nan() && !sr.is_nan()) {
             continue;
         }
+        // a sampled maximum of the rate (at an end node: the true maximum may lie between
+        // it and its neighbour; a maximum at the segment's end itself is no knee)
         if !(si >= sl && si > sr) {
             continue;
         }
@@ -243,11 +253,15 @@ pub(crate) fn segment_events(
         if !(kb >= 0.5 * ratio * ka) {
             continue;
         }
-        let neg = |x: f64| -> crate::Result<f64> {
+        let rate_or_low = |x: f64| -> crate::Result<f64> {
             let v = rate(x)?;
             Ok(if v.is_finite() { v } else { f64::NEG_INFINITY })
         };
-        let dstar = golden_max(&neg, nodes[i - 1].d, nodes[i + 1].d, tol)?;
+        let (ba, bb) = (nodes[i.saturating_sub(1)].d, nodes[(i + 1).min(m - 1)].d);
+        let dstar = golden_max(&rate_or_low, ba, bb, tol)?;
+        if dstar - lo <= 2.0 * h || hi - dstar <= 2.0 * h {
+            continue;
+        }
         if knees.iter().any(|&k| (k - dstar).abs() <= 1e3 * tol) {
             continue;
         }
