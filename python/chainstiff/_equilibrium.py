@@ -111,6 +111,11 @@ def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int]
         Bad arguments, or ``n > 6``.
     UnreachableError
         The target is out of the chain's reach.
+    ConvergenceError
+        No equilibrium found, or (straight chain, ``dx > 0``, ``dy = 0``) fewer than its
+        ``2(n - 1)`` post-buckling equilibria: the grid cannot resolve the case. Small
+        deflections are also seeded from the buckling modes (amplitude from
+        ``dx ~ a^2 sum_s L_s theta_s^2 / 2``), so the result is never silently empty.
 
     Examples
     --------
@@ -214,17 +219,21 @@ def force_deflection(chain: object, dx_values: npt.ArrayLike, follow: str = "sta
         when the followed branch goes on as an unstable equilibrium (a bifurcation, e.g. the
         3-link Z shape that then turns into a U), ``"snap"`` when it ends at a fold
         (snap-through). A straight chain leaves the
-        straight shape along its first buckling mode (``"bifurcation"`` at the first
-        ``dx > 0``, ``axial_load`` = the critical force). ``"global"`` (n <= 6): the
+        straight shape along its first buckling mode (``"bifurcation"``, ``dx = 0``, recorded
+        at the first ``dx > 0``, ``axial_load`` = the critical force). ``"global"`` (n <= 6): the
         lowest-energy equilibrium of :func:`equilibria` at each point.
     dy : float
         Transverse tip displacement, constant over the sweep.
     grid, span : optional
         Grid of the ``"global"`` policy (see :func:`equilibria`).
     quasi_ratio, quasi_window : float
-        Quasi-buckling: a stable stretch where the tangent stiffness falls by a factor
-        ``>= quasi_ratio`` within ``quasi_window * sum(L)`` of dx (one event per collapse,
-        at its steepest fall). Defaults 5 and 0.05.
+        Quasi-buckling, the knee of a stable branch: an interior maximum ``dx*`` of the fall
+        rate ``-d k_t / d dx`` of the tangent stiffness where, with ``W = quasi_window *
+        sum(L)``, ``k_t(dx* - W/2) >= quasi_ratio * k_t(dx* + W/2) > 0`` (the chain changes
+        over abruptly from a stiff to a soft response while staying stable). Defaults 5 and
+        0.05. A stiffness falling through zero is a ``"limit-point"`` (a force maximum, where
+        force control would snap). Every event is located between samples on the
+        continuous branch, so its ``dx`` does not depend on the sampling.
 
     Returns
     -------

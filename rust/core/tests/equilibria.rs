@@ -257,3 +257,50 @@ fn batch_equals_single_calls() {
         force_deflection_curves(&bad, &k, Some(&q0), &dxs, Follow::Stable, 0.0, &opts).unwrap_err();
     assert!(e.to_string().contains("row 1"), "{e}");
 }
+
+#[test]
+fn straight_chain_small_dx_has_all_post_buckling_equilibria() {
+    let c = Chain::new(vec![1.0; 4], vec![1.0; 4], None).unwrap();
+    // loads of the linearised problem (closed form of the uniform 4-link chain's pencil,
+    // computed independently at 50 digits)
+    let want = [
+        0.924_027_591_295_9,
+        2.305_657_727_729_6,
+        3.520_314_680_974_5,
+    ];
+    let eqs = equilibria(&c, 1e-6, 0.0, &GridOptions::default()).unwrap();
+    assert_eq!(eqs.len(), 6);
+    let mut loads: Vec<f64> = eqs.iter().map(|e| e.axial_load()).collect();
+    loads.sort_by(f64::total_cmp);
+    for (i, w) in want.iter().enumerate() {
+        assert!((loads[2 * i] - w).abs() <= 1e-5 * w, "{loads:?}");
+        assert!((loads[2 * i + 1] - w).abs() <= 1e-5 * w, "{loads:?}");
+    }
+    let c6 = Chain::new(vec![1.0; 6], vec![1.0; 6], None).unwrap();
+    for dx in [1e-4, 0.01, 0.03] {
+        assert_eq!(
+            equilibria(&c6, dx, 0.0, &GridOptions::default())
+                .unwrap()
+                .len(),
+            10
+        );
+    }
+}
+
+#[test]
+fn z_shape_quasi_buckling_does_not_depend_on_the_sampling() {
+    let c = Chain::new(
+        vec![1.0; 4],
+        vec![1.0; 4],
+        Some(vec![-0.2417, 0.6821, -0.7958, 0.5170]),
+    )
+    .unwrap();
+    let o = CurveOptions::default();
+    let a = force_deflection(&c, &linspace(0.0, 1.2, 121), Follow::Stable, 0.0, &o).unwrap();
+    let b = force_deflection(&c, &linspace(0.0, 1.2, 1201), Follow::Stable, 0.0, &o).unwrap();
+    assert_eq!(a.events.len(), 1);
+    assert_eq!(b.events.len(), 1);
+    assert_eq!(a.events[0].kind, EventKind::QuasiBuckling);
+    assert!((a.events[0].dx - b.events[0].dx).abs() < 1e-6);
+    assert!((a.events[0].dx - 0.16251).abs() < 2e-5);
+}

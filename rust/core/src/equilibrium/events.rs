@@ -1,16 +1,15 @@
 //! Events on force-deflection curves (DESIGN §4) and their detection rules.
 //!
-//! - `bifurcation`: a straight chain leaves the straight shape (recorded at the first point
-//!   with `dx > 0`, `axial_load` = the critical force of the straight chain).
+//! - `bifurcation`: a straight chain leaves the straight shape (at `dx = 0`, `axial_load` = the
+//!   critical force of the straight chain; recorded at the first point with `dx > 0`).
 //! - `buckling` / `snap`: the followed branch stops being stable and the state moves to another
-//!   stable branch. `buckling` when the branch goes on as an unstable equilibrium (an
-//!   eigenvalue of `Z^T H Z` crosses zero at a bifurcation: the 3-link Z shape of the paper,
-//!   which then turns into a U shape), `snap` when it ends at a fold in the deflection
-//!   (snap-through). The label letters are not used: at a bifurcation the new branch starts
-//!   with the old shape and changes letters only later.
-//! - `quasi-buckling`: the branch stays stable but the tangent stiffness `d axial_load / d dx`
-//!   falls by a factor `>= ratio` (default 5) within a window of `window * sum L` (default
-//!   0.05); one event per collapse, at its steepest fall.
+//!   stable branch; located by bisection on the branch. `buckling` when the branch goes on as
+//!   an unstable equilibrium (an eigenvalue of `Z^T H Z` crosses zero at a bifurcation: the
+//!   3-link Z shape of the paper, which then turns into a U shape), `snap` when it ends at a
+//!   fold in the deflection (snap-through).
+//! - `limit-point`: the tangent stiffness of a stable branch falls through zero (a force
+//!   maximum under displacement control; under force control the chain snaps there).
+//! - `quasi-buckling`: a knee of a stable branch (see [`segment_events`] for the criterion).
 
 /// Kind of an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -237,7 +236,7 @@ pub(crate) fn segment_events(
         } else {
             f64::NEG_INFINITY
         };
-        if !(si.is_finite() && si > 0.0 && !sl.is_nan() && !sr.is_nan()) {
+        if !si.is_finite() || si <= 0.0 || sl.is_nan() || sr.is_nan() {
             continue;
         }
         // a sampled maximum of the rate (at an end node: the true maximum may lie between
@@ -250,7 +249,7 @@ pub(crate) fn segment_events(
         let (Some(kb), Some(ka)) = (kof(d - 0.5 * w)?, kof(d + 0.5 * w)?) else {
             continue;
         };
-        if !(kb >= 0.5 * ratio * ka) {
+        if kb.is_nan() || ka.is_nan() || kb < 0.5 * ratio * ka {
             continue;
         }
         let rate_or_low = |x: f64| -> crate::Result<f64> {
