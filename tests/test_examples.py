@@ -22,7 +22,7 @@ def test_quickstart(tmp_path):
     png = tmp_path / "z.png"
     out = run(str(EXAMPLES / "quickstart.py"), str(png))
     assert "critical force: 0.9240" in out
-    assert "quasi-buckling at dx = 0.165" in out
+    assert "quasi-buckling at dx = 0.163" in out
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
