@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from ._buckling import *  # noqa: F401,F403
 from ._buckling import __all__ as _buckling_all
+from ._design import *  # noqa: F401,F403
+from ._design import __all__ as _design_all
 from ._core import Chain, ConvergenceError, InvalidInputError, UnreachableError
 from ._equilibrium import *  # noqa: F401,F403
 from ._equilibrium import __all__ as _equilibrium_all
@@ -40,4 +42,5 @@ __all__ = [
     "reference",  # noqa: F405 (lazy, see __getattr__)
     *_buckling_all,
     *_equilibrium_all,
+    *_design_all,
 ]

@@ -6,7 +6,7 @@ only build the result objects and drive the batch in chunks.
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -21,7 +21,7 @@ __all__ = ["critical_force", "buckling_modes", "critical_forces"]
 CHUNK_ROWS = 1 << 16
 
 
-def critical_force(chain: Chain, method: str = "auto") -> float:
+def critical_force(chain: Chain, method: str = "auto", gradient: bool = False) -> Any:
     """Critical (lowest) buckling load of a straight chain.
 
     The tip is guided along the chain's axis and loaded in compression; the result is the
@@ -35,11 +35,20 @@ def critical_force(chain: Chain, method: str = "auto") -> float:
         ``"paper"``: the paper's Algorithm 1 (eigenvalues of ``B^-1 A``); ``"dense"``: the
         symmetric-definite pencil, all modes, O(n^3); ``"banded"``: the lowest mode in O(n);
         ``"auto"``: banded (the fastest at every n).
+    gradient : bool
+        Also return the exact derivatives: ``(force, d_lengths, d_stiffness)`` (a
+        :class:`~chainstiff.Gradient`), from the banded solver's certified load and mode by
+        first-order eigenvalue perturbation (``method`` must be ``"auto"`` or ``"banded"``).
+        Where the lowest load is double the derivative does not exist: a
+        :class:`~chainstiff.NonDifferentiableWarning` is issued, ``.degenerate`` is True and
+        the values are one-sided (a supergradient in the stiffnesses). See the guide's
+        "Design" section.
 
     Returns
     -------
     float
         The critical force, ``>= 0``; ``0.0`` for a mechanism (two or more passive joints).
+        With ``gradient=True`` a ``(force, d_lengths, d_stiffness)`` tuple.
 
     Raises
     ------
@@ -57,8 +66,21 @@ def critical_force(chain: Chain, method: str = "auto") -> float:
     2.0
     >>> round(cs.critical_force(cs.Chain.uniform(4), method="paper"), 4)  # paper Table 3
     0.924
+    >>> f, dL, dk = cs.critical_force(cs.Chain([1, 1], [0, 1]), gradient=True)
+    >>> [round(float(v), 12) for v in dk]   # F = k2 (1/L1 + 1/L2)
+    [1.0, 2.0]
     """
+    if gradient:
+        return _design_gradient(chain, method)
     return _core.critical_force(chain, method)
+
+
+def _design_gradient(chain: Chain, method: str) -> Any:
+    from ._design import critical_force_gradient
+
+    if method not in ("auto", "banded"):
+        raise InvalidInputError(f"method must be 'auto' or 'banded' with gradient=True, got {method!r}")
+    return critical_force_gradient(chain)
 
 
 def _mode(d: dict) -> Mode:
@@ -115,7 +137,8 @@ def critical_forces(
     threads: Optional[int] = None,
     on_invalid: str = "raise",
     progress: bool = False,
-) -> np.ndarray:
+    gradient: bool = False,
+) -> Any:
     """Critical forces of many straight chains at once, in parallel.
 
     Parameters
@@ -129,6 +152,10 @@ def critical_forces(
         (``"row 3: stiffness[1] must be >= 0, got -1"``); ``"nan"``: NaN for that row.
     progress : bool
         Show a tqdm progress bar over chunks of ``CHUNK_ROWS`` rows.
+    gradient : bool
+        Also return the derivatives of each row: ``(F (B,), dL (B, n), dk (B, n))`` (a
+        :class:`~chainstiff.BatchGradient`; ``.degenerate`` flags rows whose lowest load is
+        double), as in :func:`critical_force`. Bad rows are NaN in all three.
 
     Returns
     -------
@@ -153,6 +180,10 @@ def critical_forces(
         K = np.ascontiguousarray(stiffness, dtype=np.float64)
     except (TypeError, ValueError) as e:
         raise InvalidInputError(f"lengths and stiffness must be arrays of numbers: {e}") from None
+    if gradient:
+        from ._design import critical_forces_gradient
+
+        return critical_forces_gradient(L, K, threads, on_invalid, progress)
     if L.ndim != 2 or (L.shape[0] <= CHUNK_ROWS and not progress):
         return _core.critical_forces(L, K, threads, on_invalid)
     rows = L.shape[0]

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 mod buckling;
 mod chain;
 mod convert;
+mod design;
 mod equilibrium;
 mod errors;
 
@@ -15,5 +16,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     chain::register(m)?;
     buckling::register(m)?;
     equilibrium::register(m)?;
+    design::register(m)?;
     Ok(())
 }

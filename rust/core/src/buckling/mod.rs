@@ -19,6 +19,7 @@ pub mod bidiagonal;
 pub mod dense;
 pub mod paper;
 pub mod pencil;
+pub mod sensitivity;
 
 use std::fmt;
 use std::str::FromStr;

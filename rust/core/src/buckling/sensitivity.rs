@@ -1,0 +1,509 @@
+//! Exact first derivatives of the critical force with respect to the link lengths and the
+//! joint stiffnesses, from the lowest mode (first-order eigenvalue perturbation of the pencil).
+//!
+//! # Equations
+//!
+//! The critical force is the lowest eigenvalue of `P(k, L) y = lambda T(L) y` (see
+//! [`super::pencil`]). For a simple eigenvalue with eigenvector `y`, the Hellmann-Feynman
+//! (envelope) formula `d lambda = y^T (dP - lambda dT) y / y^T T y` is the derivative of the
+//! Rayleigh quotient `R(y) = sum_i k_i q_i^2 / sum_j L_j theta_j^2` at fixed node
+//! displacements `y`, with `theta_j = (y_j - y_{j-1}) / L_j` and `q_i = theta_i - theta_{i-1}`.
+//! With `D = sum_j L_j theta_j^2`:
+//!
+//! - `dF/dk_i = q_i^2 / D` (`>= 0`; for a passive joint, the one-sided derivative at
+//!   `k_i = 0+`, the formula being analytic in `k_i` through 0);
+//! - `dF/dL_j = -(lambda theta_j^2 + 2 f_y theta_j) / D`, where `f_y = k_1 theta_1 / S`
+//!   (`S` the total length) is the guide's transverse reaction of the mode. This follows from
+//!   `dR/dL_j = [lambda theta_j^2 - 2 (theta_j / L_j)(m_j - m_{j+1})] / D` and the mode's joint
+//!   moments `m_i = k_i q_i = S0_i f_y - lambda Y_i` (linearised equilibrium,
+//!   `S0_i = sum_{j >= i} L_j`, `Y_i` the lateral displacement of joint i), so that
+//!   `m_j - m_{j+1} = L_j (f_y + lambda theta_j)`: no difference of large moments is formed.
+//!
+//! Each `q_i` is taken from whichever of `theta_i - theta_{i-1}` and `m_i / k_i` has the
+//! smaller rounding bound, so the stiffness derivatives of very stiff joints (tiny `q_i`) keep
+//! their relative accuracy. `F` is homogeneous of degree 1 in `k` and of degree -1 in `L`, so
+//! `k . dF/dk = F` and `L . dF/dL = -F` (Euler), which the tests check.
+//!
+//! # The mode
+//!
+//! The load is the banded solver's certified value. The shape `y` comes from the tridiagonal
+//! form of the pencil, `(K' T - lambda I + kappa t e_1^T) y = 0` (`K' = diag(k_2..k_n)`,
+//! `kappa = k_1 / L_1^2`, `t = T^-1 e_1`), by three steps of inverse iteration with partial
+//! pivoting (LAPACK `dgttrf`-style, rewritten here over a reusable workspace so that a batch
+//! row allocates nothing) and Sherman-Morrison for the rank-one term. Its entries are of the
+//! size of the loads, so the shape is accurate at any `n`; a shape whose Rayleigh quotient
+//! misses the certified load by more than `1e-8` is an error, never a gradient.
+//!
+//! # Where the derivative does not exist
+//!
+//! If the lowest load is (numerically) double, i.e. a Sturm count finds a second load within
+//! [`DOUBLE_TOL`] of it, `F` is not differentiable there: [`Gradient::degenerate`] is set and
+//! the value returned is the derivative along the computed vector of the lowest eigenspace.
+//! `F` is concave in `k` (a minimum of functions linear in `k`), so that vector gives a
+//! supergradient in `k`: `F(k') <= F(k) + dF/dk . (k' - k)` for every `k' >= 0`. A mechanism
+//! (`F = 0`, two or more passive joints) has the closed-form mechanism mode: with exactly two
+//! passive joints `a < b` the load is simple and its derivatives are those of the mode
+//! `q_a = S0_b`, `q_b = -S0_a` (only `dF/dk_a`, `dF/dk_b` are non-zero); with three or more the
+//! zero load is multiple, every one-sided partial derivative is 0 and `degenerate` is set.
+
+use rayon::prelude::*;
+
+use super::banded::Banded;
+use super::batch::{OnInvalid, RowError};
+use super::bidiagonal::Tgk;
+use super::passive_count;
+use crate::cancel;
+use crate::chain::validate;
+use crate::error::{Error, Result};
+
+/// Relative gap below which the lowest load counts as double: a second load in
+/// `[F, F (1 + DOUBLE_TOL)]`. The computed shape then mixes the two modes (its error grows
+/// like `eps / gap`), and the derivative does not exist.
+pub const DOUBLE_TOL: f64 = 1e-8;
+
+/// Critical force and its derivatives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gradient {
+    /// Critical force (force units).
+    pub force: f64,
+    /// `dF/dL_j` (force / length).
+    pub d_lengths: Vec<f64>,
+    /// `dF/dk_i` (1 / length^2 * radian: force per unit stiffness).
+    pub d_stiffness: Vec<f64>,
+    /// True where the lowest load is (numerically) double: the values are then a one-sided /
+    /// supergradient (see the module notes).
+    pub degenerate: bool,
+}
+
+fn fail(n: usize, what: &str) -> Error {
+    Error::NoConvergence {
+        method: "banded",
+        iterations: 3,
+        residual: f64::NAN,
+        hint: format!("chain of {n} links: {what}"),
+    }
+}
+
+/// Reusable workspace of the gradient (no allocation once sized).
+#[derive(Debug, Clone, Default)]
+pub struct Sensitivity {
+    banded: Banded,
+    tgk: Tgk,
+    /// The tridiagonal LU of `M = K' T - lambda I` (row interchanges recorded in `swap`).
+    lo: Vec<f64>,
+    u0: Vec<f64>,
+    u1: Vec<f64>,
+    u2: Vec<f64>,
+    swap: Vec<bool>,
+    /// Shape and the Sherman-Morrison vector.
+    x: Vec<f64>,
+    w: Vec<f64>,
+}
+
+impl Sensitivity {
+    /// An empty workspace.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Critical force of `(lengths, stiffness)` (validated input assumed) and its derivatives
+    /// into `d_lengths` and `d_stiffness` (length n each). Returns `(force, degenerate)`.
+    pub fn gradient_into(
+        &mut self,
+        lengths: &[f64],
+        stiffness: &[f64],
+        d_lengths: &mut [f64],
+        d_stiffness: &mut [f64],
+    ) -> Result<(f64, bool)> {
+        let n = lengths.len();
+        d_lengths.iter_mut().for_each(|v| *v = 0.0);
+        d_stiffness.iter_mut().for_each(|v| *v = 0.0);
+        let passive = passive_count(stiffness);
+        if passive >= 2 {
+            if passive == 2 {
+                mechanism_gradient(lengths, stiffness, d_stiffness);
+            }
+            return Ok((0.0, passive > 2));
+        }
+        let load = self.banded.critical_force(lengths, stiffness)?;
+        let degenerate = n > 2 && {
+            self.tgk.setup(lengths, stiffness);
+            self.tgk
+                .count(load * (1.0 + DOUBLE_TOL))
+                .ok_or_else(|| fail(n, "overflow in the Sturm sweep"))?
+                >= 2
+        };
+        if !self.shape(lengths, stiffness, load) {
+            return Err(fail(n, "the mode shape vanished"));
+        }
+        mode_gradient(lengths, stiffness, &self.x, load, d_lengths, d_stiffness)
+            .ok_or_else(|| fail(n, "the mode shape misses the certified load"))?;
+        Ok((load, degenerate))
+    }
+
+    /// Inverse iteration for the shape at `load > 0` into `self.x` (module notes).
+    fn shape(&mut self, lengths: &[f64], stiffness: &[f64], load: f64) -> bool {
+        let n = lengths.len();
+        let m = n - 1;
+        for v in [&mut self.lo, &mut self.u0, &mut self.u1, &mut self.u2] {
+            v.clear();
+            v.resize(m, 0.0);
+        }
+        self.swap.clear();
+        self.swap.resize(m, false);
+        self.x.clear();
+        self.x.resize(m, 0.0);
+        // M[i][i] = k_{i+1} (a_i + a_{i+1}) - load, M[i][i+1] = -k_{i+1} a_{i+1},
+        // M[i+1][i] = -k_{i+2} a_{i+1}, a_j = 1 / L_j (0-based links and joints).
+        let mut scale = 0.0f64;
+        for i in 0..m {
+            let kp = stiffness[i + 1];
+            let (a, b) = (1.0 / lengths[i], 1.0 / lengths[i + 1]);
+            self.u0[i] = kp * (a + b) - load;
+            if i + 1 < m {
+                self.u1[i] = -kp * b;
+                self.lo[i] = -stiffness[i + 2] * b;
+            }
+            scale = scale
+                .max(kp * (a + b))
+                .max(load)
+                .max(self.u1[i].abs())
+                .max(self.lo[i].abs());
+        }
+        if !self.factor(scale) {
+            return false;
+        }
+        let kappa = stiffness[0] / (lengths[0] * lengths[0]);
+        let total: f64 = lengths.iter().sum();
+        if kappa > 0.0 {
+            // w = M^-1 t, t_i = L_1 (L_{i+2} + .. + L_n) / S (0-based i)
+            self.w.clear();
+            self.w.resize(m, 0.0);
+            let mut suffix = 0.0;
+            for i in (0..m).rev() {
+                suffix += lengths[i + 1];
+                self.w[i] = lengths[0] * suffix / total;
+            }
+            let mut w = std::mem::take(&mut self.w);
+            self.solve(&mut w);
+            self.w = w;
+        }
+        // start: the half-sine-like bump s (S - s) over the nodes
+        let mut s = 0.0;
+        for i in 0..m {
+            s += lengths[i];
+            self.x[i] = s * (total - s) / (total * total);
+        }
+        for _ in 0..3 {
+            let mut x = std::mem::take(&mut self.x);
+            self.solve(&mut x);
+            if kappa > 0.0 {
+                // (M + kappa t e_1^T)^-1 b = u - kappa u_1 / (1 + kappa w_1) w, u = M^-1 b,
+                // scaled by d = 1 + kappa w_1 (which vanishes at the eigenvalue) so that
+                // nothing is divided: x = d u - kappa u_1 w.
+                let (d, c) = (1.0 + kappa * self.w[0], kappa * x[0]);
+                x.iter_mut().zip(&self.w).for_each(|(xi, wi)| *xi = d * *xi - c * wi);
+            }
+            let mx = x.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+            if !(mx > 0.0 && mx.is_finite()) {
+                self.x = x;
+                return false;
+            }
+            x.iter_mut().for_each(|v| *v /= mx);
+            self.x = x;
+        }
+        true
+    }
+
+    /// LU with partial pivoting of the tridiagonal in `(lo, u0, u1)`, in place.
+    fn factor(&mut self, scale: f64) -> bool {
+        let m = self.u0.len();
+        let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
+        let (lo, u0, u1, u2, swap) = (
+            &mut self.lo,
+            &mut self.u0,
+            &mut self.u1,
+            &mut self.u2,
+            &mut self.swap,
+        );
+        for i in 0..m.saturating_sub(1) {
+            if lo[i].abs() > u0[i].abs() {
+                swap[i] = true;
+                let f = u0[i] / lo[i];
+                let (a, b) = (u0[i + 1], u1[i + 1]);
+                u0[i] = lo[i];
+                let (o1, o2) = (u1[i], u2[i]);
+                u1[i] = a;
+                u2[i] = b;
+                u0[i + 1] = o1 - f * a;
+                u1[i + 1] = o2 - f * b;
+                lo[i] = f;
+            } else {
+                if u0[i] == 0.0 {
+                    u0[i] = tiny;
+                }
+                let f = lo[i] / u0[i];
+                u0[i + 1] -= f * u1[i];
+                u1[i + 1] -= f * u2[i];
+                lo[i] = f;
+            }
+        }
+        if m > 0 && u0[m - 1] == 0.0 {
+            u0[m - 1] = tiny;
+        }
+        u0.iter().chain(u1.iter()).chain(u2.iter()).all(|v| v.is_finite())
+    }
+
+    /// Solves `M x = b` in place with the factorisation.
+    fn solve(&self, b: &mut [f64]) {
+        let m = self.u0.len();
+        for i in 0..m.saturating_sub(1) {
+            if self.swap[i] {
+                b.swap(i, i + 1);
+            }
+            b[i + 1] -= self.lo[i] * b[i];
+        }
+        for i in (0..m).rev() {
+            let mut v = b[i];
+            if i + 1 < m {
+                v -= self.u1[i] * b[i + 1];
+            }
+            if i + 2 < m {
+                v -= self.u2[i] * b[i + 2];
+            }
+            b[i] = v / self.u0[i];
+        }
+    }
+}
+
+/// Derivatives of the Rayleigh quotient of the node displacements `y` at the load `load`
+/// (module notes). `None` when the quotient misses `load` by more than `1e-8` relatively.
+fn mode_gradient(
+    lengths: &[f64],
+    stiffness: &[f64],
+    y: &[f64],
+    load: f64,
+    d_lengths: &mut [f64],
+    d_stiffness: &mut [f64],
+) -> Option<()> {
+    let n = lengths.len();
+    let total: f64 = lengths.iter().sum();
+    let node = |i: usize| if i == 0 || i == n { 0.0 } else { y[i - 1] };
+    let theta = |j: usize| (node(j + 1) - node(j)) / lengths[j];
+    let mut den = 0.0;
+    for j in 0..n {
+        let t = theta(j);
+        den += lengths[j] * t * t;
+    }
+    if !(den > 0.0 && den.is_finite()) {
+        return None;
+    }
+    let fy = stiffness[0] * theta(0) / total;
+    let (mut num, mut s0, mut prev) = (0.0, total, 0.0);
+    for i in 0..n {
+        let t = theta(i);
+        let diff = t - prev;
+        let k = stiffness[i];
+        // joint i sits at node i: m_i = S0_i fy - load Y_i
+        let q = if k > 0.0 {
+            let a = s0 * fy;
+            let b = load * node(i);
+            let err_moment = (a.abs() + b.abs()) / k;
+            let err_diff = t.abs() + prev.abs();
+            if err_moment < err_diff {
+                (a - b) / k
+            } else {
+                diff
+            }
+        } else {
+            diff
+        };
+        num += k * q * q;
+        d_stiffness[i] = q * q / den;
+        d_lengths[i] = -(load * t * t + 2.0 * fy * t) / den;
+        s0 -= lengths[i];
+        prev = t;
+    }
+    let r = num / den;
+    ((r - load).abs() <= 1e-8 * load).then_some(())
+}
+
+/// Stiffness derivatives of a mechanism with exactly two passive joints `a < b`: the zero
+/// load is simple, its mode is `q_a = S0_b`, `q_b = -S0_a` (tip stays on the axis), and
+/// `dF/dk_a = q_a^2 / D`, `dF/dk_b = q_b^2 / D` (one-sided, at `k = 0+`).
+fn mechanism_gradient(lengths: &[f64], stiffness: &[f64], d_stiffness: &mut [f64]) {
+    let mut it = (0..stiffness.len()).filter(|&i| stiffness[i] == 0.0);
+    let (Some(a), Some(b)) = (it.next(), it.next()) else {
+        return;
+    };
+    let s0 = |i: usize| lengths[i..].iter().sum::<f64>();
+    let (qa, qb) = (s0(b), -s0(a));
+    let (mut theta, mut den) = (0.0, 0.0);
+    for (j, &l) in lengths.iter().enumerate() {
+        if j == a {
+            theta += qa;
+        }
+        if j == b {
+            theta += qb;
+        }
+        den += l * theta * theta;
+    }
+    d_stiffness[a] = qa * qa / den;
+    d_stiffness[b] = qb * qb / den;
+}
+
+/// Critical force and its derivatives for one chain (validated input assumed). O(n).
+pub fn critical_force_gradient(lengths: &[f64], stiffness: &[f64]) -> Result<Gradient> {
+    let n = lengths.len();
+    let mut g = Gradient {
+        force: 0.0,
+        d_lengths: crate::alloc::try_filled("the length derivatives", n, n, 0.0)?,
+        d_stiffness: crate::alloc::try_filled("the stiffness derivatives", n, n, 0.0)?,
+        degenerate: false,
+    };
+    let (f, deg) =
+        Sensitivity::new().gradient_into(lengths, stiffness, &mut g.d_lengths, &mut g.d_stiffness)?;
+    g.force = f;
+    g.degenerate = deg;
+    Ok(g)
+}
+
+/// Rows handed to a rayon task at a time.
+const ROWS_PER_TASK: usize = 512;
+
+/// Output buffers of [`critical_force_gradients`]: `force (B,)`, `d_lengths (B, n)`,
+/// `d_stiffness (B, n)` row-major, `degenerate (B,)`.
+pub struct GradientsOut<'a> {
+    pub force: &'a mut [f64],
+    pub d_lengths: &'a mut [f64],
+    pub d_stiffness: &'a mut [f64],
+    pub degenerate: &'a mut [bool],
+}
+
+/// Critical forces and their derivatives for each row of the row-major `(B, n)` arrays, in
+/// parallel on the current rayon pool (per-thread workspace, results independent of the
+/// thread count). Bad rows follow `on_invalid` as in [`super::batch::critical_forces`]
+/// (NaN in every output of that row); `first_row` numbers the rows in error messages.
+pub fn critical_force_gradients(
+    lengths: &[f64],
+    stiffness: &[f64],
+    n: usize,
+    out: GradientsOut<'_>,
+    on_invalid: OnInvalid,
+    first_row: usize,
+) -> std::result::Result<(), RowError> {
+    let rows = out.force.len();
+    let whole = |error| RowError { row: None, error };
+    if lengths.len() != rows * n
+        || stiffness.len() != rows * n
+        || out.d_lengths.len() != rows * n
+        || out.d_stiffness.len() != rows * n
+        || out.degenerate.len() != rows
+    {
+        return Err(whole(Error::invalid(
+            "stiffness",
+            None,
+            format!("must have the shape of lengths ({rows}, {n})"),
+        )));
+    }
+    if rows == 0 {
+        return Ok(());
+    }
+    if n < 2 {
+        return Err(whole(Error::invalid(
+            "lengths",
+            None,
+            format!("must have at least 2 links per row, got {n}"),
+        )));
+    }
+    let token = cancel::current();
+    let first_err: std::sync::Mutex<Option<(usize, Error)>> = std::sync::Mutex::new(None);
+    let record = |row: usize, e: Error| {
+        if let Ok(mut g) = first_err.lock() {
+            if g.as_ref().map_or(true, |(r0, _)| row < *r0) {
+                *g = Some((row, e));
+            }
+        }
+    };
+    out.force
+        .par_chunks_mut(ROWS_PER_TASK)
+        .zip(out.d_lengths.par_chunks_mut(ROWS_PER_TASK * n))
+        .zip(out.d_stiffness.par_chunks_mut(ROWS_PER_TASK * n))
+        .zip(out.degenerate.par_chunks_mut(ROWS_PER_TASK))
+        .enumerate()
+        .for_each_init(Sensitivity::new, |ws, (c, (((f, dl), dk), dg))| {
+            if let Some(t) = &token {
+                if t.is_cancelled() {
+                    record(c * ROWS_PER_TASK, Error::Interrupted);
+                    return;
+                }
+            }
+            for r in 0..f.len() {
+                let row = c * ROWS_PER_TASK + r;
+                let l = &lengths[row * n..(row + 1) * n];
+                let k = &stiffness[row * n..(row + 1) * n];
+                let (gl, gk) = (&mut dl[r * n..(r + 1) * n], &mut dk[r * n..(r + 1) * n]);
+                match validate(l, k).and_then(|_| ws.gradient_into(l, k, gl, gk)) {
+                    Ok((v, d)) => {
+                        f[r] = v;
+                        dg[r] = d;
+                    }
+                    Err(e) => {
+                        f[r] = f64::NAN;
+                        gl.iter_mut().for_each(|v| *v = f64::NAN);
+                        gk.iter_mut().for_each(|v| *v = f64::NAN);
+                        dg[r] = false;
+                        let invalid_input = matches!(e, Error::InvalidInput { .. });
+                        if on_invalid == OnInvalid::Raise || !invalid_input {
+                            record(row, e);
+                        }
+                    }
+                }
+            }
+        });
+    match first_err.into_inner() {
+        Ok(Some((row, error))) => Err(RowError {
+            row: (error != Error::Interrupted).then_some(first_row + row),
+            error,
+        }),
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_links_closed_form() {
+        // F = k2 (1/L1 + 1/L2) with a passive base
+        let (l, k) = ([2.0, 0.5], [0.0, 3.0]);
+        let g = critical_force_gradient(&l, &k).unwrap();
+        assert!((g.force - 7.5).abs() < 1e-13);
+        assert!((g.d_stiffness[1] - 2.5).abs() < 1e-13, "{g:?}");
+        assert!((g.d_lengths[0] + 3.0 / 4.0).abs() < 1e-13, "{g:?}");
+        assert!((g.d_lengths[1] + 3.0 / 0.25).abs() < 1e-12, "{g:?}");
+        assert!(g.d_stiffness[0] > 0.0 && !g.degenerate);
+    }
+
+    #[test]
+    fn euler_identities() {
+        let l = [1.0, 0.3, 2.0, 0.7, 1.1];
+        let k = [2.0, 0.5, 1.0, 3.0, 0.2];
+        let g = critical_force_gradient(&l, &k).unwrap();
+        let kd: f64 = k.iter().zip(&g.d_stiffness).map(|(a, b)| a * b).sum();
+        let ld: f64 = l.iter().zip(&g.d_lengths).map(|(a, b)| a * b).sum();
+        assert!((kd - g.force).abs() < 1e-12 * g.force);
+        assert!((ld + g.force).abs() < 1e-12 * g.force);
+    }
+
+    #[test]
+    fn mechanisms() {
+        let g = critical_force_gradient(&[1.0; 4], &[0.0, 1.0, 0.0, 1.0]).unwrap();
+        assert_eq!(g.force, 0.0);
+        assert!(g.d_stiffness[0] > 0.0 && g.d_stiffness[2] > 0.0 && !g.degenerate);
+        assert_eq!(g.d_stiffness[1], 0.0);
+        let g = critical_force_gradient(&[1.0; 4], &[0.0, 0.0, 0.0, 1.0]).unwrap();
+        assert!(g.degenerate && g.d_stiffness.iter().all(|&v| v == 0.0));
+    }
+}

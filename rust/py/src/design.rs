@@ -1,0 +1,132 @@
+//! Bindings of the design tools: critical-force sensitivities (single chain and batch).
+//! Convert, release the GIL, map errors; the core computes.
+
+use chainstiff_core::buckling::batch::with_threads;
+use chainstiff_core::buckling::sensitivity::{self, GradientsOut};
+use chainstiff_core::buckling::{OnInvalid, RowError};
+use chainstiff_core::Error;
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+
+use crate::chain::PyChain;
+use crate::convert::{arr2, shape_str};
+use crate::errors::{invalid, to_py, ConvergenceError};
+
+type Grad1<'py> = (
+    f64,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    bool,
+);
+type GradB<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// ``(force, d_lengths, d_stiffness, degenerate)`` of a straight chain.
+/// See ``chainstiff.critical_force(chain, gradient=True)``.
+#[pyfunction]
+fn critical_force_gradient<'py>(py: Python<'py>, chain: &Bound<'py, PyAny>) -> PyResult<Grad1<'py>> {
+    let c = chain.cast::<PyChain>().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "chain must be a chainstiff.Chain, got {}",
+            chain
+                .get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_else(|_| "?".into())
+        ))
+    })?;
+    let inner = &c.get().inner;
+    let (l, k) = (inner.lengths(), inner.stiffness());
+    let g = if inner.n() <= 64 {
+        sensitivity::critical_force_gradient(l, k)
+    } else {
+        py.detach(|| sensitivity::critical_force_gradient(l, k))
+    }
+    .map_err(to_py)?;
+    Ok((
+        g.force,
+        PyArray1::from_vec(py, g.d_lengths),
+        PyArray1::from_vec(py, g.d_stiffness),
+        g.degenerate,
+    ))
+}
+
+fn row_err(e: RowError) -> PyErr {
+    let msg = e.to_string();
+    match e.error {
+        Error::InvalidInput { .. } => invalid(msg),
+        Error::NoConvergence { .. } => ConvergenceError::new_err(msg),
+        other => to_py(other),
+    }
+}
+
+/// ``(F (B,), dL (B, n), dk (B, n), degenerate (B,))`` for rows ``start..stop`` of the
+/// ``(B, n)`` arrays. See ``chainstiff.critical_forces(..., gradient=True)``.
+#[pyfunction]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=0, stop=None))]
+fn critical_force_gradients<'py>(
+    py: Python<'py>,
+    lengths: &Bound<'py, PyAny>,
+    stiffness: &Bound<'py, PyAny>,
+    threads: Option<i64>,
+    on_invalid: &str,
+    start: usize,
+    stop: Option<usize>,
+) -> PyResult<GradB<'py>> {
+    let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
+    let threads = match threads {
+        None => None,
+        Some(t) if t >= 1 => Some(t as usize),
+        Some(t) => return Err(invalid(format!("threads must be >= 1 or None, got {t}"))),
+    };
+    let l = arr2(lengths, "lengths")?;
+    let k = arr2(stiffness, "stiffness")?;
+    if l.shape() != k.shape() {
+        return Err(invalid(format!(
+            "stiffness must have the shape of lengths {}, got {}",
+            shape_str(l.shape()),
+            shape_str(k.shape())
+        )));
+    }
+    let (rows, n) = (l.shape()[0], l.shape()[1]);
+    let stop = stop.unwrap_or(rows).min(rows);
+    let start = start.min(stop);
+    let (lv, kv) = (l.as_array(), k.as_array());
+    let (ls, ks) = match (lv.as_slice(), kv.as_slice()) {
+        (Some(a), Some(b)) => (a, b),
+        _ => return Err(invalid("lengths and stiffness must be C-contiguous")),
+    };
+    let (ls, ks) = (&ls[start * n..stop * n], &ks[start * n..stop * n]);
+    let b = stop - start;
+    let mut f = vec![0.0; b];
+    let mut dl = vec![0.0; b * n];
+    let mut dk = vec![0.0; b * n];
+    let mut dg = vec![false; b];
+    let res = py.detach(|| {
+        with_threads(threads, || {
+            let out = GradientsOut {
+                force: &mut f,
+                d_lengths: &mut dl,
+                d_stiffness: &mut dk,
+                degenerate: &mut dg,
+            };
+            sensitivity::critical_force_gradients(ls, ks, n, out, oi, start)
+        })
+    });
+    res.map_err(to_py)?.map_err(row_err)?;
+    let shape = [b, n];
+    let dl = PyArray1::from_vec(py, dl).reshape(shape)?;
+    let dk = PyArray1::from_vec(py, dk).reshape(shape)?;
+    Ok((PyArray1::from_vec(py, f), dl, dk, PyArray1::from_vec(py, dg)))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(critical_force_gradient, m)?)?;
+    m.add_function(wrap_pyfunction!(critical_force_gradients, m)?)?;
+    Ok(())
+}
