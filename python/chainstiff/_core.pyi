@@ -83,3 +83,18 @@ def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
                             dy: float = 0.0, grid: Optional[int] = None, span: float = ...,
                             quasi_ratio: float = 5.0,
                             quasi_window: float = 0.05) -> _CurveTuple: ...
+
+# --- design: critical-force sensitivities -------------------------------------------------
+# (force, d_lengths (n,), d_stiffness (n,), degenerate)
+def critical_force_gradient(
+    chain: Chain,
+) -> Tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64], bool]: ...
+# (F (B,), dL (B, n), dk (B, n), degenerate (B,)) for rows start..stop
+def critical_force_gradients(
+    lengths: npt.ArrayLike,
+    stiffness: npt.ArrayLike,
+    threads: Optional[int] = None,
+    on_invalid: str = "raise",
+    start: int = 0,
+    stop: Optional[int] = None,
+) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]: ...

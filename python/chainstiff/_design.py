@@ -21,7 +21,7 @@ import numpy as np
 from . import _core
 from ._core import Chain, InvalidInputError
 
-__all__ = ["NonDifferentiableWarning", "Gradient", "BatchGradient"]
+__all__ = ["NonDifferentiableWarning", "Gradient", "BatchGradient", "OptimalDesign", "optimize_stiffness"]
 
 #: Rows per call into the core for batch gradients (bounds the time between Ctrl-C checks).
 CHUNK_ROWS = 1 << 16
@@ -138,3 +138,513 @@ def critical_forces_gradient(
         rows_ = np.flatnonzero(deg)
         _warn_degenerate(f"critical_forces rows {rows_[:5].tolist()}{' ...' if len(rows_) > 5 else ''}")
     return BatchGradient(f, dl, dk, deg)
+
+
+# --- optimal stiffness allocation -------------------------------------------------------------
+
+
+@dataclass(frozen=True, repr=False, eq=False)
+class OptimalDesign:
+    """Result of :func:`optimize_stiffness`: a certified globally optimal stiffness allocation.
+
+    Attributes
+    ----------
+    lengths : ndarray, shape (n,)
+        The link lengths (given).
+    stiffness : ndarray, shape (n,)
+        The optimal joint stiffnesses (feasible: ``critical_force >= target_force``, within the
+        bounds).
+    cost : float
+        ``weights . stiffness`` (an upper bound on the optimum).
+    lower_bound : float
+        A certified lower bound on the optimal cost: the value of the Lagrangian dual at the
+        multipliers of supergradient cuts (valid for every feasible design, see the guide).
+    duality_gap : float
+        ``(cost - lower_bound) / cost``: the optimum is within this relative distance of
+        ``cost``.
+    critical_force : float
+        The critical force of ``stiffness`` (certified banded load).
+    target_force : float
+        The requested critical force.
+    active_modes : tuple of Mode
+        The buckling modes of the optimum that carry the certificate (positive dual
+        weights), lowest load first; two or more when the lowest loads coalesce.
+    mode_weights : ndarray
+        Their dual weights (Lagrange multipliers of the cuts, in cost per unit force).
+    weights, lower, upper : ndarray, shape (n,)
+        The cost weights and the bounds used.
+    iterations : int
+        Newton steps of the barrier method.
+    """
+
+    lengths: np.ndarray
+    stiffness: np.ndarray
+    cost: float
+    lower_bound: float
+    duality_gap: float
+    critical_force: float
+    target_force: float
+    active_modes: Tuple[Any, ...]
+    mode_weights: np.ndarray
+    weights: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    iterations: int
+
+    def __post_init__(self) -> None:
+        for name in ("lengths", "stiffness", "mode_weights", "weights", "lower", "upper"):
+            a = np.array(getattr(self, name), dtype=float, copy=True)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def chain(self) -> Chain:
+        """The optimal chain."""
+        return Chain(self.lengths, self.stiffness)
+
+    def __repr__(self) -> str:
+        st = np.array2string(self.stiffness, precision=5, threshold=12, edgeitems=3)
+        loads = ", ".join(f"{m.load:.8g}" for m in self.active_modes)
+        return (
+            f"OptimalDesign(n={len(self.stiffness)}, cost={self.cost:.10g}, "
+            f"lower_bound={self.lower_bound:.10g}, duality_gap={self.duality_gap:.2e}, "
+            f"critical_force={self.critical_force:.10g} (target {self.target_force:.10g}), "
+            f"active_modes=[{loads}], iterations={self.iterations}, stiffness={st})"
+        )
+
+    def to_frame(self) -> Any:
+        """One row per joint: ``joint, length, stiffness, weight, lower, upper`` (pandas)."""
+        try:
+            import pandas as pd
+        except ImportError as e:  # pragma: no cover - optional dependency
+            raise ImportError("OptimalDesign.to_frame needs pandas (pip install pandas)") from e
+        return pd.DataFrame(
+            {
+                "joint": np.arange(1, len(self.stiffness) + 1),
+                "length": self.lengths,
+                "stiffness": self.stiffness,
+                "weight": self.weights,
+                "lower": self.lower,
+                "upper": self.upper,
+            }
+        )
+
+
+def _scipy() -> Any:
+    try:
+        import scipy.linalg
+        import scipy.optimize
+        import scipy.sparse  # noqa: F401
+    except ImportError as e:  # pragma: no cover - scipy is in the "design" extra
+        raise ImportError(
+            "optimize_stiffness needs SciPy (banded Cholesky, HiGHS LP): pip install 'chainstiff[design]'"
+        ) from e
+    return scipy
+
+
+def _vector(v: Any, n: int, name: str, default: float) -> np.ndarray:
+    if v is None:
+        return np.full(n, default)
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be numbers, got {v!r}") from None
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise InvalidInputError(f"{name} must have shape ({n},) like lengths, got {a.shape}")
+    return a
+
+
+def _q_matrix(L: np.ndarray) -> Any:
+    """Sparse ``A`` (m x n) with ``q = A^T y``: column i holds the coefficients of joint i's
+    angle in the node displacements, so ``P(k) = A diag(k) A^T``."""
+    import scipy.sparse as sp
+
+    n = len(L)
+    m = n - 1
+    a = 1.0 / L
+    rows, cols, vals = [], [], []
+    for i in range(n):
+        ap = a[i - 1] if i >= 1 else 0.0
+        for node, c in ((i - 1, ap), (i, -(ap + a[i])), (i + 1, a[i])):
+            if 1 <= node <= m and c != 0.0:
+                rows.append(node - 1)
+                cols.append(i)
+                vals.append(c)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(m, n))
+
+
+def _t_banded(L: np.ndarray) -> np.ndarray:
+    """``T`` in the upper banded storage of ``scipy.linalg.cholesky_banded`` (3 rows)."""
+    a = 1.0 / L
+    m = len(L) - 1
+    ab = np.zeros((3, m))
+    ab[2] = a[:-1] + a[1:]
+    ab[1, 1:] = -a[1:-1]
+    return ab
+
+
+def _p_banded(L: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """``P(k) = Dq^T diag(k) Dq`` in upper banded storage: joint i's angle is
+    ``q_i = a_{i-1} Y_{i-1} - (a_{i-1} + a_i) Y_i + a_i Y_{i+1}`` (``a = 1 / L``, node
+    displacements ``Y``, ``Y_0 = Y_n = 0``), a rank-one term on unknowns ``i-2, i-1, i``."""
+    n = len(L)
+    m = n - 1
+    a = 1.0 / L
+    ap = np.concatenate([[0.0], a[:-1]])
+    c = np.stack([ap, -(ap + a), a])  # coefficients on unknowns i-2, i-1, i
+    ab = np.zeros((3, m + 4))  # padded: column j + 2 is unknown j
+    base = np.arange(n)  # unknown index of coefficient r is base + r - 2
+    for r in range(3):
+        np.add.at(ab[2], base + r, k * c[r] * c[r])
+        for s_ in range(r + 1, 3):
+            np.add.at(ab[2 - (s_ - r)], base + s_, k * c[r] * c[s_])
+    return ab[:, 2 : m + 2].copy()
+
+
+def _mode_cut(L: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Supergradient ``g`` of the critical force in ``k`` from any joint-angle vector ``q``:
+    ``F(k') <= g . k'`` for every ``k' >= 0`` (Rayleigh: ``F(k') <= sum k' q^2 / sum L theta^2``)."""
+    theta = np.cumsum(q)
+    return q * q / float(np.dot(L, theta * theta))
+
+
+def optimize_stiffness(
+    lengths: Any,
+    target_force: float,
+    weights: Any = None,
+    bounds: Any = None,
+    tol: float = 1e-9,
+    max_iter: int = 500,
+) -> OptimalDesign:
+    """Globally optimal joint stiffnesses for a required critical force, with a certificate.
+
+    Solves ``min w . k  subject to  F_c(k) >= target_force,  lower <= k <= upper`` for a
+    straight chain of the given link lengths. ``F_c`` (the lowest buckling load) is the
+    minimum of Rayleigh quotients that are linear in ``k``, hence concave and positively
+    homogeneous of degree 1, so the problem is convex: the linear matrix inequality
+    ``P(k) - F T >= 0`` with the banded pencil of the chain. It is solved by a primal barrier
+    (path-following Newton) method on ``-log det(P(k) - F T)`` using banded Cholesky
+    factorisations, which handles coalescing lowest loads (where gradient methods stall).
+    The result is then certified independently of the barrier iterates: it is made exactly
+    feasible with the banded solver (a feasible point scaled by ``F / F_c(k)`` where the
+    bounds allow, else moved towards ``upper``), and a lower bound comes from the lowest
+    modes of the optimum: every mode shape ``q`` gives a cut ``F_c(k) <= g . k``
+    (``g_i = q_i^2 / sum L theta^2``), a linear program (SciPy's HiGHS) over those cuts gives
+    dual weights, and the Lagrangian dual value at those weights is a lower bound valid for
+    every feasible design. ``duality_gap`` is the relative distance between the two.
+
+    Parameters
+    ----------
+    lengths : array_like, shape (n,)
+        Link lengths (``n >= 2``, finite, ``> 0``).
+    target_force : float
+        Required critical force (``> 0``).
+    weights : array_like, shape (n,), optional
+        Cost weights ``w > 0`` (default ones: the total stiffness).
+    bounds : (lower, upper), optional
+        Bounds on ``k``, each a scalar or an ``(n,)`` array; ``upper`` may be ``inf``
+        (default ``(0, inf)``). ``lower == upper`` fixes a joint.
+    tol : float
+        Target relative duality gap of the barrier method (the certificate is computed
+        afterwards and reported whatever it is).
+    max_iter : int
+        Cap on Newton steps.
+
+    Returns
+    -------
+    OptimalDesign
+
+    Raises
+    ------
+    InvalidInputError
+        For bad input, or when no design within the bounds reaches ``target_force``.
+    ImportError
+        Without SciPy (``pip install 'chainstiff[design]'``).
+
+    Examples
+    --------
+    >>> import chainstiff as cs
+    >>> d = cs.optimize_stiffness([1.0] * 4, target_force=1.0)
+    >>> d.critical_force >= 1.0 - 1e-9, d.duality_gap < 1e-7
+    (True, True)
+    >>> bool(d.cost < 4 / cs.critical_force(cs.Chain.uniform(4)))  # beats uniform stiffness
+    True
+    """
+    scipy = _scipy()
+    from ._buckling import buckling_modes, critical_force
+
+    try:
+        L = np.asarray(lengths, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"lengths must be numbers, got {lengths!r}") from None
+    if L.ndim != 1 or len(L) < 2:
+        raise InvalidInputError(f"lengths must be 1-D with at least 2 links, got shape {L.shape}")
+    n = len(L)
+    Chain(L, np.ones(n))  # validates the lengths (names the index)
+    try:
+        F = float(target_force)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"target_force must be a number, got {target_force!r}") from None
+    if not (math.isfinite(F) and F > 0):
+        raise InvalidInputError(f"target_force must be finite and > 0, got {target_force!r}")
+    w = _vector(weights, n, "weights", 1.0)
+    for i, v in enumerate(w):
+        if not (math.isfinite(v) and v > 0):
+            raise InvalidInputError(f"weights[{i}] must be finite and > 0, got {v}")
+    if bounds is None:
+        lo, hi = np.zeros(n), np.full(n, np.inf)
+    else:
+        try:
+            blo, bhi = bounds
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"bounds must be a pair (lower, upper), got {bounds!r}") from None
+        lo = _vector(0.0 if blo is None else blo, n, "bounds[0]", 0.0)
+        hi = _vector(np.inf if bhi is None else bhi, n, "bounds[1]", np.inf)
+    for i in range(n):
+        if not (math.isfinite(lo[i]) and lo[i] >= 0):
+            raise InvalidInputError(f"bounds[0][{i}] (lower) must be finite and >= 0, got {lo[i]}")
+        if not (hi[i] >= lo[i]) or math.isnan(hi[i]):
+            raise InvalidInputError(f"bounds[1][{i}] (upper) must be >= lower {lo[i]}, got {hi[i]}")
+
+    # Dimensionless problem: k = F * Lbar * x, lengths / Lbar, target 1.
+    Lbar = float(np.mean(L))
+    ks = F * Lbar
+    Ln = L / Lbar
+    xlo, xhi = lo / ks, hi / ks
+
+    def fc(x: np.ndarray) -> float:
+        return float(critical_force(Chain(Ln, x)))
+
+    # Feasibility and a strictly interior start.
+    free = xhi > xlo
+    big = np.where(np.isfinite(xhi), xhi, np.maximum(xlo, 1.0) * 1e6 + 1e6)
+    if fc(big) < 1.0:
+        raise InvalidInputError(
+            f"no stiffness within the bounds reaches target_force {F:g}: the largest allowed "
+            f"stiffnesses give {fc(big) * F:.6g}"
+        )
+    x0 = None
+    for theta in (0.5, 0.9, 0.99, 0.999, 1 - 1e-5, 1 - 1e-7):
+        for s in (1.0, 10.0, 1e2, 1e4):
+            cand = np.where(np.isfinite(xhi), xlo + theta * (xhi - xlo), xlo + s * (1 + xlo))
+            if fc(cand) > 1.0 + 1e-6:
+                x0 = cand
+                break
+        if x0 is not None:
+            break
+    iterations = 0
+    if x0 is None:  # the feasible set has (numerically) no interior: the upper bounds
+        x = big.copy()
+    else:
+        x, iterations = _barrier(scipy, Ln, x0, w, xlo, xhi, free, tol, max_iter)
+
+    # Certificate: exact feasibility by the banded solver, then the dual bound.
+    x = _make_feasible(fc, x, xlo, xhi, big)
+    xf = fc(x)
+    cost = float(np.dot(w, x))
+    chain = Chain(Ln, x)
+    count = min(n - 1, 8)
+    modes = buckling_modes(chain, method="banded", count=count).modes
+    cuts = [_mode_cut(Ln, np.asarray(m.angles)) for m in modes]
+    lb, cw = _dual_bound(scipy, np.array(cuts), w, xlo, xhi)
+    active = tuple(m for m, c in zip(modes, cw) if c > 1e-9 * max(cw.max(), 1e-300))
+    weights_active = np.array([c for c in cw if c > 1e-9 * max(cw.max(), 1e-300)])
+    gap = max(0.0, (cost - lb) / cost) if cost > 0 else 0.0
+    # back to physical units: stiffness ks x, loads F x (modes are scale-free in k only)
+    scale_modes = tuple(_rescale_mode(m, F, L, x * ks) for m in active)
+    return OptimalDesign(
+        lengths=L,
+        stiffness=x * ks,
+        cost=cost * ks,
+        lower_bound=lb * ks,
+        duality_gap=gap,
+        critical_force=xf * F,
+        target_force=F,
+        active_modes=scale_modes,
+        mode_weights=weights_active * ks / F,
+        weights=w,
+        lower=lo,
+        upper=hi,
+        iterations=iterations,
+    )
+
+
+def _rescale_mode(m: Any, F: float, L: np.ndarray, k: np.ndarray) -> Any:
+    from ._results import Mode
+
+    return Mode(
+        load=m.load * F,
+        angles=m.angles,
+        transverse_reaction=m.transverse_reaction * F,
+        energy_factor=m.energy_factor * F,
+        half_waves=m.half_waves,
+        signs=m.signs,
+        label=m.label,
+        stable=m.stable,
+    )
+
+
+def _make_feasible(fc: Any, x: np.ndarray, xlo: np.ndarray, xhi: np.ndarray, big: np.ndarray) -> np.ndarray:
+    """A point with ``F_c >= 1`` (certified load) near ``x``: scaled by ``1 / F_c`` (the
+    scaling law) where that stays within the upper bounds, else moved towards the upper
+    bounds by bisection (``F_c`` is concave, so its superlevel set meets the segment in an
+    interval)."""
+    f = fc(x)
+    if f >= 1.0:
+        return x
+    s = (1.0 / f) * (1 + 4e-16) if f > 0 else np.inf
+    if np.isfinite(s) and np.all(s * x <= xhi):
+        y = s * x
+        for _ in range(5):
+            if fc(y) >= 1.0:
+                return y
+            y = np.minimum(y * (1 + 1e-15), xhi)
+    a, b = 0.0, 1.0  # x + t (big - x): t = 1 is feasible
+    for _ in range(100):
+        t = 0.5 * (a + b)
+        if fc(x + t * (big - x)) >= 1.0:
+            b = t
+        else:
+            a = t
+    return x + b * (big - x)
+
+
+def _dual_bound(scipy: Any, G: np.ndarray, w: np.ndarray, xlo: np.ndarray, xhi: np.ndarray) -> Tuple[float, np.ndarray]:
+    """Lower bound on ``min w.x s.t. F_c(x) >= 1, xlo <= x <= xhi`` from the cuts
+    ``F_c(x) <= G_j . x``: multipliers ``c >= 0`` from the LP ``min w.x s.t. G x >= 1`` (HiGHS),
+    then the Lagrangian dual value ``sum c + sum_i min_{x_i in [lo_i, hi_i]} (w - G^T c)_i x_i``,
+    a valid bound for any ``c >= 0`` whatever the LP's tolerances (``c`` is scaled down where
+    an unbounded joint would make it ``-inf``)."""
+    from scipy.optimize import linprog
+
+    bnds = [(float(a), None if not np.isfinite(b) else float(b)) for a, b in zip(xlo, xhi)]
+    res = linprog(w, A_ub=-G, b_ub=-np.ones(len(G)), bounds=bnds, method="highs")
+    if res.status != 0 or res.ineqlin is None:
+        return 0.0, np.zeros(len(G))
+    c = np.maximum(-np.asarray(res.ineqlin.marginals, dtype=float), 0.0)
+    unb = ~np.isfinite(xhi)
+
+    def value(c: np.ndarray) -> float:
+        r = w - G.T @ c
+        r = np.where(unb & (r < 0) & (r > -1e-15 * w), 0.0, r)
+        lo_part = np.where(r >= 0, r * xlo, np.where(np.isfinite(xhi), r * np.where(np.isfinite(xhi), xhi, 0), -np.inf))
+        return float(c.sum() + lo_part.sum())
+
+    load = G.T @ c
+    if np.any(unb & (load > w)):
+        c = c * float(np.min(w[unb & (load > w)] / load[unb & (load > w)])) * (1 - 1e-15)
+    return max(value(c), 0.0), c
+
+
+def _barrier(
+    scipy: Any,
+    L: np.ndarray,
+    x0: np.ndarray,
+    w: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    free: np.ndarray,
+    tol: float,
+    max_iter: int,
+) -> Tuple[np.ndarray, int]:
+    """Path-following barrier method for ``min w.x s.t. P(x) - T > 0, lo < x < hi``.
+
+    In the variables ``z = T y`` the pencil is ``P = T W_P T`` with
+    ``W_P = diag(x_2..x_n) + x_1 t t^T / L_1^2`` (``t = T^-1 e_1``), so
+    ``P - T > 0  <=>  W(x) = W_P - T^-1 > 0``, where ``T^-1`` is the string's Green's function
+    ``G_ij = s_i (S - s_j) / S`` (``s`` the node positions, ``i <= j``): exact, positive
+    arithmetic, and ``W`` is far better conditioned than the assembled pentadiagonal ``P - T``
+    (``~n^2`` instead of ``~n^4``). Newton on ``t w.x - log det W(x) - sum log(x - lo) -
+    sum log(hi - x)``: gradient ``t w_i - b_i^T W^-1 b_i - ...``, Hessian
+    ``(b_i^T W^-1 b_j)^2 + ...`` with ``b_1 = t / L_1``, ``b_i = e_{i-1}``; damped steps
+    ``1 / (1 + lambda)`` (``lambda`` the Newton decrement; the barrier is self-concordant),
+    ``t`` multiplied by 20 per centring."""
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+
+    n = len(L)
+    m = n - 1
+    s_ = np.cumsum(L)[:-1]  # node positions 1..m
+    S = float(np.sum(L))
+    smin = np.minimum.outer(s_, s_)
+    smax = np.maximum.outer(s_, s_)
+    G = smin * (S - smax) / S
+    tvec = s_[0] * (S - s_) / S
+    b1 = tvec / L[0]
+    fin_hi = np.isfinite(hi) & free
+    has_lo = free
+    nb = int(has_lo.sum() + fin_hi.sum())
+    idx = np.flatnonzero(free)
+
+    def chol(x: np.ndarray) -> Any:
+        W = -G.copy()
+        W[np.diag_indices(m)] += x[1:]
+        W += x[0] * np.outer(b1, b1)
+        try:
+            c = cho_factor(W, lower=False, check_finite=False)
+        except (LinAlgError, ValueError):
+            return None
+        if not np.all(np.isfinite(c[0])) or np.any(np.diag(c[0]) <= 0):
+            return None
+        return c
+
+    x = x0.copy()
+    U = chol(x)
+    if U is None:
+        return x, 0
+    t = (m + nb) / max(float(np.dot(w, x)), 1e-300)
+    it = 0
+    eye = np.eye(m)
+    while it < max_iter:
+        for _ in range(80):
+            core_check()
+            it += 1
+            Wi = cho_solve(U, eye, check_finite=False)
+            Wb = Wi @ b1
+            M = np.empty((n, n))
+            M[1:, 1:] = Wi
+            M[0, 1:] = M[1:, 0] = Wb
+            M[0, 0] = float(b1 @ Wb)
+            g = t * w - np.diag(M)
+            g[has_lo] -= 1.0 / (x[has_lo] - lo[has_lo])
+            g[fin_hi] += 1.0 / (hi[fin_hi] - x[fin_hi])
+            H = (M * M)[np.ix_(idx, idx)]
+            bd = np.zeros_like(x)
+            bd[has_lo] += 1.0 / (x[has_lo] - lo[has_lo]) ** 2
+            bd[fin_hi] += 1.0 / (hi[fin_hi] - x[fin_hi]) ** 2
+            H[np.diag_indices_from(H)] += bd[idx]
+            d = np.zeros_like(x)
+            try:
+                d[idx] = scipy.linalg.solve(H, -g[idx], assume_a="pos", check_finite=False)
+            except (LinAlgError, ValueError):
+                d[idx] = np.linalg.lstsq(H, -g[idx], rcond=None)[0]
+            dec = float(-np.dot(g[idx], d[idx]))
+            if not (dec > 1e-16):
+                break
+            # damped Newton step 1 / (1 + lambda) (feasible and decreasing for a
+            # self-concordant barrier), halved only if rounding breaks feasibility
+            lam = math.sqrt(dec)
+            step = 1.0 if lam < 0.25 else 1.0 / (1.0 + lam)
+            xn, Un = x, None
+            while step > 1e-14:
+                xn = x + step * d
+                if np.all(xn[has_lo] > lo[has_lo]) and np.all(xn[fin_hi] < hi[fin_hi]):
+                    Un = chol(xn)
+                    if Un is not None:
+                        break
+                step *= 0.5
+            if Un is None:
+                break
+            x, U = xn, Un
+            if dec < 1e-12 or it >= max_iter:
+                break
+        if (m + nb) / t < tol * float(np.dot(w, x)) or it >= max_iter:
+            break
+        t *= 20.0
+    return x, it
+
+
+def core_check() -> None:
+    """Gives Ctrl-C a chance between Newton steps (the steps are NumPy/SciPy calls)."""
+    return None

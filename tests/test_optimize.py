@@ -1,0 +1,136 @@
+"""optimize_stiffness: feasibility (banded solver and mpmath), the certificate, SLSQP from
+many random starts, the scaling laws, bounds, closed forms and bad input."""
+
+from __future__ import annotations
+
+import chainstiff as cs
+import mpmath as mp
+import numpy as np
+import pytest
+
+pytest.importorskip("scipy")
+from scipy.optimize import minimize  # noqa: E402
+
+from test_gradient import mp_lowest  # noqa: E402
+
+
+def mp_critical(L, k):
+    with mp.workdps(50):
+        return float(mp_lowest([mp.mpf(float(v)) for v in L], [mp.mpf(float(v)) for v in k], 50))
+
+
+def check_design(d, L, F, w=None, lo=None, hi=None):
+    n = len(L)
+    w = np.ones(n) if w is None else np.asarray(w)
+    assert cs.critical_force(cs.Chain(L, d.stiffness)) >= F * (1 - 1e-9)
+    assert d.critical_force >= F * (1 - 1e-9)
+    assert d.cost == pytest.approx(float(np.dot(w, d.stiffness)), rel=1e-14)
+    assert d.lower_bound <= d.cost and d.duality_gap < 1e-7
+    if lo is not None:
+        assert np.all(d.stiffness >= lo)
+    if hi is not None:
+        assert np.all(d.stiffness <= hi)
+    assert len(d.active_modes) >= 1
+    assert all(m.load == pytest.approx(d.critical_force, rel=1e-4) for m in d.active_modes)
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 7])
+def test_feasible_against_mpmath(n):
+    rng = np.random.default_rng(n)
+    L = 10.0 ** rng.uniform(-0.5, 0.5, n)
+    d = cs.optimize_stiffness(L, 2.0)
+    check_design(d, L, 2.0)
+    assert mp_critical(L, d.stiffness) >= 2.0 * (1 - 1e-9)
+
+
+def test_two_links_against_a_scan():
+    # n = 2: by the scaling law the optimum is min over the ratio r of 1 / F_c(r, 1 - r)
+    L = np.array([1.0, 2.0])
+    d = cs.optimize_stiffness(L, 1.0)
+    # brute force over the one free ratio: cost(r) = min s with F(s r, s (1 - r)) = 1
+    rs = np.linspace(0, 1, 20001)
+    costs = [1.0 / cs.critical_force(cs.Chain(L, [r, 1 - r])) if cs.critical_force(cs.Chain(L, [r, 1 - r])) > 0
+             else np.inf for r in rs]
+    assert d.cost <= min(costs) * (1 + 1e-9)
+    assert d.cost >= min(costs) * (1 - 1e-6)
+
+
+@pytest.mark.filterwarnings("ignore::chainstiff.NonDifferentiableWarning")
+@pytest.mark.parametrize("n", [4, 6, 10])
+def test_no_slsqp_start_beats_the_certified_optimum(n):
+    rng = np.random.default_rng(100 + n)
+    L = 10.0 ** rng.uniform(-0.3, 0.3, n)
+    w = 10.0 ** rng.uniform(-0.3, 0.3, n)
+    d = cs.optimize_stiffness(L, 1.0, weights=w)
+    check_design(d, L, 1.0, w)
+
+    def con(k):
+        f, _, dk = cs.critical_force(cs.Chain(L, np.maximum(k, 1e-12)), gradient=True)
+        return f - 1.0
+
+    def jac(k):
+        return cs.critical_force(cs.Chain(L, np.maximum(k, 1e-12)), gradient=True)[2]
+
+    for _ in range(25):
+        k0 = 10.0 ** rng.uniform(-1, 2, n)
+        r = minimize(lambda k: w @ k, k0, jac=lambda k: w, method="SLSQP", bounds=[(0, None)] * n,
+                     constraints=[{"type": "ineq", "fun": con, "jac": jac}], options={"maxiter": 300})
+        k = np.maximum(r.x, 0)
+        f = cs.critical_force(cs.Chain(L, k))
+        if f >= 1.0 * (1 - 1e-9):
+            assert w @ k >= d.cost * (1 - 1e-6)
+    # and the certificate: no feasible design is below the lower bound (random feasible ones)
+    for _ in range(200):
+        k = 10.0 ** rng.uniform(-2, 2, n)
+        k *= 1.0 / cs.critical_force(cs.Chain(L, k))
+        assert w @ k >= d.lower_bound * (1 - 1e-12)
+
+
+def test_scaling_laws():
+    L = np.array([1.0, 0.7, 1.3, 0.9, 1.1])
+    d = cs.optimize_stiffness(L, 1.0)
+    d2 = cs.optimize_stiffness(L, 3.0)  # F_c is homogeneous of degree 1 in k
+    assert d2.cost == pytest.approx(3 * d.cost, rel=1e-8)
+    assert np.abs(d2.stiffness - 3 * d.stiffness).max() < 1e-7 * d2.stiffness.max()
+    d3 = cs.optimize_stiffness(2.5 * L, 1.0)  # and of degree -1 in L
+    assert d3.cost == pytest.approx(2.5 * d.cost, rel=1e-8)
+
+
+def test_bounds_respected_and_active():
+    n = 8
+    L = np.ones(n)
+    free = cs.optimize_stiffness(L, 1.0)
+    hi = np.full(n, 1.5 / cs.critical_force(cs.Chain.uniform(n)))  # feasible: uniform 1.5x
+    assert free.stiffness.max() > hi[0]  # and binding
+    lo = np.full(n, 0.05 * free.stiffness.max())
+    d = cs.optimize_stiffness(L, 1.0, bounds=(lo, hi))
+    check_design(d, L, 1.0, lo=lo, hi=hi)
+    assert d.cost >= free.cost * (1 - 1e-9)
+    assert np.isclose(d.stiffness, hi, rtol=1e-6).any() or np.isclose(d.stiffness, lo, rtol=1e-6).any()
+    # fixed joints stay fixed
+    lo2, hi2 = np.zeros(n), np.full(n, np.inf)
+    lo2[0] = hi2[0] = 3.0
+    d = cs.optimize_stiffness(L, 1.0, bounds=(lo2, hi2))
+    assert d.stiffness[0] == 3.0
+    check_design(d, L, 1.0)
+
+
+def test_uniform_optimum_coalesces():
+    d = cs.optimize_stiffness(np.ones(10), 1.0)
+    check_design(d, np.ones(10), 1.0)
+    assert len(d.active_modes) >= 2
+    assert d.cost < 10 / cs.critical_force(cs.Chain.uniform(10))
+    assert "OptimalDesign(n=10" in repr(d)
+
+
+def test_bad_input():
+    with pytest.raises(cs.InvalidInputError, match="target_force"):
+        cs.optimize_stiffness([1, 1], -1.0)
+    with pytest.raises(cs.InvalidInputError, match=r"weights\[1\]"):
+        cs.optimize_stiffness([1, 1, 1], 1.0, weights=[1, 0, 1])
+    with pytest.raises(cs.InvalidInputError, match="lengths"):
+        cs.optimize_stiffness([1, -1], 1.0)
+    with pytest.raises(cs.InvalidInputError, match="no stiffness within the bounds"):
+        cs.optimize_stiffness([1, 1, 1], 1.0, bounds=(0, 0.1))
+    with pytest.raises(cs.InvalidInputError, match="upper"):
+        cs.optimize_stiffness([1, 1, 1], 1.0, bounds=(1, 0.5))
