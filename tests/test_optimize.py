@@ -100,9 +100,9 @@ def test_bounds_respected_and_active():
     n = 8
     L = np.ones(n)
     free = cs.optimize_stiffness(L, 1.0)
-    hi = np.full(n, 1.5 / cs.critical_force(cs.Chain.uniform(n)))  # feasible: uniform 1.5x
-    assert free.stiffness.max() > hi[0]  # and binding
-    lo = np.full(n, 0.05 * free.stiffness.max())
+    hi = np.full(n, 0.95 * free.stiffness.max())  # binding
+    assert cs.critical_force(cs.Chain(L, hi)) > 1.0  # and feasible
+    lo = np.full(n, 0.01 * free.stiffness.max())  # binding at the coalescing joint
     d = cs.optimize_stiffness(L, 1.0, bounds=(lo, hi))
     check_design(d, L, 1.0, lo=lo, hi=hi)
     assert d.cost >= free.cost * (1 - 1e-9)
