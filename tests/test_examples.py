@@ -30,3 +30,13 @@ def test_design_sweep():
     out = run(str(EXAMPLES / "design_sweep.py"), "2000")
     assert out.startswith("2000 designs: critical force")
     assert "its first mode: U" in out
+
+
+def test_optimal_stiffness(tmp_path):
+    pytest.importorskip("scipy")
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "opt.png"
+    out = run(str(EXAMPLES / "optimal_stiffness.py"), "10", str(png))
+    assert "10 links, critical force >= 1: optimal total stiffness 47.142857" in out
+    assert "coalesced modes at the optimum: 2" in out
+    assert png.read_bytes()[:4] == b"\x89PNG"

@@ -35,9 +35,10 @@ def mp_lowest(L, k, dps):
         return min(mp.eigsy(S, eigvals_only=True))
 
 
-def mp_gradient(L, k, dps=60, rel=mp.mpf("1e-20")):
+def mp_gradient(L, k, dps=60, rel=None):
     """Central differences (forward at a passive joint: the one-sided derivative at k = 0+)."""
     with mp.workdps(dps):
+        rel = mp.mpf("1e-20") if rel is None else rel
         L = [mp.mpf(float(x)) for x in L]
         k = [mp.mpf(float(x)) for x in k]
         f0 = mp_lowest(L, k, dps)

@@ -10,7 +10,6 @@ import pytest
 
 pytest.importorskip("scipy")
 from scipy.optimize import minimize  # noqa: E402
-
 from test_gradient import mp_lowest  # noqa: E402
 
 
@@ -134,3 +133,23 @@ def test_bad_input():
         cs.optimize_stiffness([1, 1, 1], 1.0, bounds=(0, 0.1))
     with pytest.raises(cs.InvalidInputError, match="upper"):
         cs.optimize_stiffness([1, 1, 1], 1.0, bounds=(1, 0.5))
+
+
+def test_cli_optimize_and_gradient(tmp_path, capsys):
+    import json
+
+    from chainstiff.cli import main
+
+    assert main(["optimize", "--lengths", "1,1,1,1", "--target", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert cs.critical_force(cs.Chain([1, 1, 1, 1], out["stiffness"])) >= 2 * (1 - 1e-9)
+    assert out["duality_gap"] < 1e-7
+    f = tmp_path / "k.csv"
+    assert main(["optimize", "--lengths", "1,1,1", "--target", "1", "--upper", "5", "--out", str(f)]) == 0
+    assert "joint,stiffness" in f.read_text()
+    assert main(["optimize", "--lengths", "1,1,1", "--target", "1", "--upper", "0.1"]) == 2
+    assert "no stiffness within the bounds" in capsys.readouterr().err
+    assert main(["critical", "--lengths", "2,0.5", "--stiffness", "0,3", "--gradient", "--json"]) == 0
+    g = json.loads(capsys.readouterr().out)
+    assert g["d_stiffness"][1] == pytest.approx(2.5, rel=1e-14)  # F = k2 (1/L1 + 1/L2)
+    assert g["d_lengths"] == pytest.approx([-0.75, -12.0], rel=1e-14)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Any, List, Optional, Tuple
+from typing import Any, Optional, Tuple
 
 import numpy as np
 
@@ -426,8 +426,9 @@ def optimize_stiffness(
             f"stiffnesses give {fc(big) * F:.6g}"
         )
     x0 = None
+    s0 = 2.0 / max(fc(np.where(free, 1.0, xlo) + xlo), 1e-300)  # scaling law: F_c(s0) ~ 2
     for theta in (0.5, 0.9, 0.99, 0.999, 1 - 1e-5, 1 - 1e-7):
-        for s in (1.0, 10.0, 1e2, 1e4):
+        for s in s0 * 10.0 ** np.arange(0, 13, 2):
             cand = np.where(np.isfinite(xhi), xlo + theta * (xhi - xlo), xlo + s * (1 + xlo))
             if fc(cand) > 1.0 + 1e-6:
                 x0 = cand

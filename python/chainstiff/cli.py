@@ -1,4 +1,4 @@
-"""The ``chainstiff`` command line: ``critical``, ``modes``, ``curve``, ``sweep`` and ``demo``.
+"""The ``chainstiff`` command line: ``critical``, ``modes``, ``curve``, ``sweep``, ``optimize`` and ``demo``.
 
 Every command prints a human-readable table by default and machine-readable output with
 ``--json``; errors are one line on stderr and a non-zero exit status.
@@ -75,11 +75,71 @@ def cmd_critical(args: argparse.Namespace) -> int:
     import chainstiff as cs
 
     chain = _chain(args)
+    if getattr(args, "gradient", False):
+        return _critical_gradient(cs, chain, args)
     f = cs.critical_force(chain, method=args.method)
     if args.json:
         print(json.dumps({"critical_force": f, "method": args.method, "n": chain.n}))
     else:
         print(f"critical force: {f:.10g}")
+    return 0
+
+
+def _critical_gradient(cs: Any, chain: Any, args: argparse.Namespace) -> int:
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", cs.NonDifferentiableWarning)
+        g = cs.critical_force(chain, method=args.method, gradient=True)
+    if args.json:
+        print(json.dumps({"critical_force": g.force, "n": chain.n, "d_lengths": [float(v) for v in g.d_lengths],
+                          "d_stiffness": [float(v) for v in g.d_stiffness], "degenerate": g.degenerate}))
+    else:
+        print(f"critical force: {g.force:.10g}")
+        print(f"{'joint/link':>10}  {'dF/dL':>14}  {'dF/dk':>14}")
+        for i, (a, b) in enumerate(zip(g.d_lengths, g.d_stiffness), 1):
+            print(f"{i:>10}  {a:>14.8g}  {b:>14.8g}")
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    return 0
+
+
+def cmd_optimize(args: argparse.Namespace) -> int:
+    import chainstiff as cs
+
+    lengths = _floats(args.lengths, "--lengths")
+    n = len(lengths)
+
+    def vec(text: Optional[str], name: str, default: float) -> Any:
+        if text is None:
+            return default
+        v = _floats(text, name)
+        return v[0] if len(v) == 1 else v
+
+    weights = vec(args.weights, "--weights", 1.0) if args.weights else None
+    bounds = (vec(args.lower, "--lower", 0.0), vec(args.upper, "--upper", float("inf")))
+    d = cs.optimize_stiffness(lengths, args.target, weights=weights, bounds=bounds)
+    if args.json:
+        text = json.dumps({
+            "stiffness": [float(v) for v in d.stiffness], "cost": d.cost, "lower_bound": d.lower_bound,
+            "duality_gap": d.duality_gap, "critical_force": d.critical_force, "target_force": d.target_force,
+            "active_mode_loads": [m.load for m in d.active_modes], "iterations": d.iterations,
+        })
+    else:
+        lines = [f"optimal stiffness of {n} joints for critical force >= {d.target_force:.10g}",
+                 f"cost {d.cost:.10g}  (lower bound {d.lower_bound:.10g}, duality gap {d.duality_gap:.2e}, "
+                 f"{d.iterations} Newton steps)",
+                 f"critical force {d.critical_force:.10g}; active modes at loads "
+                 + ", ".join(f"{m.load:.8g} ({m.label})" for m in d.active_modes),
+                 "joint,stiffness"]
+        lines += [f"{i},{v:.12g}" for i, v in enumerate(d.stiffness, 1)]
+        text = "\n".join(lines)
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+        print(f"written to {args.out}", file=sys.stderr)
+    else:
+        print(text)
     return 0
 
 
@@ -288,6 +348,8 @@ EPILOG = {
     "designs.csv has a header with columns L1..Ln and k1..kn (a shorter chain leaves its\n"
     "trailing cells empty), or columns 'lengths' and 'stiffness' with ';'-separated lists.",
     "demo": "example:\n  chainstiff demo --out ./chainstiff-demo",
+    "optimize": "example:\n  chainstiff optimize --lengths 1,1,1,1,1,1,1,1,1,1 --target 1\n"
+    "  chainstiff optimize --lengths 1,2,1 --target 2 --weights 1,1,2 --upper 10 --json",
 }
 
 
@@ -305,6 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=fmt)
     _add_chain_args(s)
     s.add_argument("--method", default="auto", choices=methods)
+    s.add_argument("--gradient", action="store_true",
+                   help="also print the exact sensitivities dF/dL and dF/dk (banded solver)")
     s.set_defaults(func=cmd_critical)
 
     s = sub.add_parser("modes", help="buckling modes of a straight chain", epilog=EPILOG["modes"],
@@ -333,6 +397,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--method", default="auto", choices=methods)
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("optimize", help="minimum-cost joint stiffnesses for a critical force (certified)",
+                       epilog=EPILOG["optimize"], formatter_class=fmt)
+    s.add_argument("--lengths", required=True, help="link lengths, comma-separated")
+    s.add_argument("--target", type=float, required=True, help="required critical force")
+    s.add_argument("--weights", default=None, help="cost weights, comma-separated (default 1)")
+    s.add_argument("--lower", default=None, help="lower bounds on k: one value or comma-separated (default 0)")
+    s.add_argument("--upper", default=None, help="upper bounds on k: one value or comma-separated (default inf)")
+    s.add_argument("--out", default=None, help="write the result to this file instead of stdout")
+    s.add_argument("--json", action="store_true", help="machine-readable JSON output")
+    s.set_defaults(func=cmd_optimize)
 
     s = sub.add_parser("demo", help="reproduce the paper's headline numbers and figures",
                        epilog=EPILOG["demo"], formatter_class=fmt)

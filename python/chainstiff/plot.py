@@ -687,3 +687,54 @@ def energy_map(
     ax.set_ylabel(r"$q_2$ (rad)")
     ax.set_title(title + rf", elbow $q_4 {'>' if elbow > 0 else '<'} 0$", fontsize=10)
     return fig, ax
+
+
+def optimal_design(design: Any, ax: Any = None) -> Tuple[Any, Any]:
+    """Optimal stiffness profile along the chain and its coalesced buckling modes.
+
+    Left: the joint stiffnesses of an :class:`~chainstiff.OptimalDesign` against the joint
+    position along the chain (bounds dashed where finite). Right: the node lateral
+    displacements of its active modes (unit max-norm), which share the critical load.
+
+    Parameters
+    ----------
+    design : OptimalDesign
+        The result of :func:`chainstiff.optimize_stiffness`.
+    ax : pair of matplotlib Axes, optional
+        Draw into these (profile, modes); default a new figure.
+
+    Returns
+    -------
+    (Figure, ndarray of Axes)
+    """
+    import matplotlib.pyplot as plt
+
+    L = np.asarray(design.lengths, dtype=float)
+    k = np.asarray(design.stiffness, dtype=float)
+    s = np.concatenate([[0.0], np.cumsum(L)])
+    if ax is None:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    else:
+        axes = np.asarray(ax)
+        fig = axes.flat[0].figure
+    a0, a1 = axes.flat[0], axes.flat[1]
+    a0.plot(s[:-1], k, "o-", color="C0", label="optimal $k_i$")
+    for b, name in ((design.lower, "lower"), (design.upper, "upper")):
+        b = np.asarray(b, dtype=float)
+        if np.isfinite(b).all() and b.any():
+            a0.plot(s[:-1], b, "--", color="0.5", lw=0.8, label=name)
+    a0.set_xlabel("joint position along the chain")
+    a0.set_ylabel("joint stiffness")
+    a0.set_title(f"cost {design.cost:.6g}, gap {design.duality_gap:.1e}", fontsize=10)
+    _legend(a0)
+    for j, m in enumerate(design.active_modes):
+        y = np.concatenate([[0.0], np.cumsum(L * np.cumsum(m.angles))])
+        y = y / (np.abs(y).max() or 1.0)
+        a1.plot(s, y, "-", color=f"C{j + 1}", label=f"{m.label} mode, load {m.load:.6g}")
+    a1.axhline(0, color="k", lw=0.5)
+    a1.set_xlabel("position along the chain")
+    a1.set_ylabel("lateral displacement (max-norm 1)")
+    a1.set_title(f"{len(design.active_modes)} coalesced mode(s)", fontsize=10)
+    _legend(a1)
+    fig.tight_layout()
+    return fig, axes

@@ -29,7 +29,10 @@ type GradB<'py> = (
 /// ``(force, d_lengths, d_stiffness, degenerate)`` of a straight chain.
 /// See ``chainstiff.critical_force(chain, gradient=True)``.
 #[pyfunction]
-fn critical_force_gradient<'py>(py: Python<'py>, chain: &Bound<'py, PyAny>) -> PyResult<Grad1<'py>> {
+fn critical_force_gradient<'py>(
+    py: Python<'py>,
+    chain: &Bound<'py, PyAny>,
+) -> PyResult<Grad1<'py>> {
     let c = chain.cast::<PyChain>().map_err(|_| {
         PyTypeError::new_err(format!(
             "chain must be a chainstiff.Chain, got {}",
@@ -122,7 +125,12 @@ fn critical_force_gradients<'py>(
     let shape = [b, n];
     let dl = PyArray1::from_vec(py, dl).reshape(shape)?;
     let dk = PyArray1::from_vec(py, dk).reshape(shape)?;
-    Ok((PyArray1::from_vec(py, f), dl, dk, PyArray1::from_vec(py, dg)))
+    Ok((
+        PyArray1::from_vec(py, f),
+        dl,
+        dk,
+        PyArray1::from_vec(py, dg),
+    ))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

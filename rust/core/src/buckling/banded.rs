@@ -225,6 +225,12 @@ impl Banded {
         self.root(0, 0.0, hi, 0.0, 0).map(|r| r.0)
     }
 
+    /// Number of loads `< s` of the chain of the last [`Banded::critical_force`] or
+    /// [`Banded::loads`] call (one Sturm sweep).
+    pub fn count_below(&self, s: f64) -> Result<usize> {
+        self.count(s)
+    }
+
     /// The lowest `count` loads, ascending (zero for the mechanism modes of a mechanism).
     pub fn loads(&mut self, lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Vec<f64>> {
         self.tgk.setup(lengths, stiffness);

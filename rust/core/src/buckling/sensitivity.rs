@@ -28,7 +28,7 @@
 //!
 //! The load is the banded solver's certified value. The shape `y` comes from the tridiagonal
 //! form of the pencil, `(K' T - lambda I + kappa t e_1^T) y = 0` (`K' = diag(k_2..k_n)`,
-//! `kappa = k_1 / L_1^2`, `t = T^-1 e_1`), by three steps of inverse iteration with partial
+//! `kappa = k_1 / L_1^2`, `t = T^-1 e_1`), by two steps of inverse iteration with partial
 //! pivoting (LAPACK `dgttrf`-style, rewritten here over a reusable workspace so that a batch
 //! row allocates nothing) and Sherman-Morrison for the rank-one term. Its entries are of the
 //! size of the loads, so the shape is accurate at any `n`; a shape whose Rayleigh quotient
@@ -50,7 +50,6 @@ use rayon::prelude::*;
 
 use super::banded::Banded;
 use super::batch::{OnInvalid, RowError};
-use super::bidiagonal::Tgk;
 use super::passive_count;
 use crate::cancel;
 use crate::chain::validate;
@@ -88,7 +87,6 @@ fn fail(n: usize, what: &str) -> Error {
 #[derive(Debug, Clone, Default)]
 pub struct Sensitivity {
     banded: Banded,
-    tgk: Tgk,
     /// The tridiagonal LU of `M = K' T - lambda I` (row interchanges recorded in `swap`).
     lo: Vec<f64>,
     u0: Vec<f64>,
@@ -126,13 +124,7 @@ impl Sensitivity {
             return Ok((0.0, passive > 2));
         }
         let load = self.banded.critical_force(lengths, stiffness)?;
-        let degenerate = n > 2 && {
-            self.tgk.setup(lengths, stiffness);
-            self.tgk
-                .count(load * (1.0 + DOUBLE_TOL))
-                .ok_or_else(|| fail(n, "overflow in the Sturm sweep"))?
-                >= 2
-        };
+        let degenerate = n > 2 && self.banded.count_below(load * (1.0 + DOUBLE_TOL))? >= 2;
         if !self.shape(lengths, stiffness, load) {
             return Err(fail(n, "the mode shape vanished"));
         }
@@ -190,11 +182,11 @@ impl Sensitivity {
         }
         // start: the half-sine-like bump s (S - s) over the nodes
         let mut s = 0.0;
-        for i in 0..m {
-            s += lengths[i];
-            self.x[i] = s * (total - s) / (total * total);
+        for (xi, &len) in self.x.iter_mut().zip(&lengths[..m]) {
+            s += len;
+            *xi = s * (total - s) / (total * total);
         }
-        for _ in 0..3 {
+        for _ in 0..2 {
             let mut x = std::mem::take(&mut self.x);
             self.solve(&mut x);
             if kappa > 0.0 {
@@ -202,7 +194,9 @@ impl Sensitivity {
                 // scaled by d = 1 + kappa w_1 (which vanishes at the eigenvalue) so that
                 // nothing is divided: x = d u - kappa u_1 w.
                 let (d, c) = (1.0 + kappa * self.w[0], kappa * x[0]);
-                x.iter_mut().zip(&self.w).for_each(|(xi, wi)| *xi = d * *xi - c * wi);
+                x.iter_mut()
+                    .zip(&self.w)
+                    .for_each(|(xi, wi)| *xi = d * *xi - c * wi);
             }
             let mx = x.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
             if !(mx > 0.0 && mx.is_finite()) {
@@ -251,7 +245,10 @@ impl Sensitivity {
         if m > 0 && u0[m - 1] == 0.0 {
             u0[m - 1] = tiny;
         }
-        u0.iter().chain(u1.iter()).chain(u2.iter()).all(|v| v.is_finite())
+        u0.iter()
+            .chain(u1.iter())
+            .chain(u2.iter())
+            .all(|v| v.is_finite())
     }
 
     /// Solves `M x = b` in place with the factorisation.
@@ -290,11 +287,12 @@ fn mode_gradient(
     let total: f64 = lengths.iter().sum();
     let node = |i: usize| if i == 0 || i == n { 0.0 } else { y[i - 1] };
     let theta = |j: usize| (node(j + 1) - node(j)) / lengths[j];
-    let mut den = 0.0;
-    for j in 0..n {
-        let t = theta(j);
-        den += lengths[j] * t * t;
-    }
+    let den: f64 = (0..n)
+        .map(|j| {
+            let t = theta(j);
+            lengths[j] * t * t
+        })
+        .sum();
     if !(den > 0.0 && den.is_finite()) {
         return None;
     }
@@ -361,8 +359,12 @@ pub fn critical_force_gradient(lengths: &[f64], stiffness: &[f64]) -> Result<Gra
         d_stiffness: crate::alloc::try_filled("the stiffness derivatives", n, n, 0.0)?,
         degenerate: false,
     };
-    let (f, deg) =
-        Sensitivity::new().gradient_into(lengths, stiffness, &mut g.d_lengths, &mut g.d_stiffness)?;
+    let (f, deg) = Sensitivity::new().gradient_into(
+        lengths,
+        stiffness,
+        &mut g.d_lengths,
+        &mut g.d_stiffness,
+    )?;
     g.force = f;
     g.degenerate = deg;
     Ok(g)
