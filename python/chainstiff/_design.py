@@ -617,7 +617,9 @@ def _barrier(
             H[np.diag_indices_from(H)] += bd[idx]
             d = np.zeros_like(x)
             try:
-                d[idx] = scipy.linalg.solve(H, -g[idx], assume_a="pos", check_finite=False)
+                with warnings.catch_warnings():  # near the optimum H is ill-conditioned by design
+                    warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+                    d[idx] = scipy.linalg.solve(H, -g[idx], assume_a="pos", check_finite=False)
             except (LinAlgError, ValueError):
                 d[idx] = np.linalg.lstsq(H, -g[idx], rcond=None)[0]
             dec = float(-np.dot(g[idx], d[idx]))
