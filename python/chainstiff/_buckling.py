@@ -7,12 +7,12 @@ only build the result objects and drive the batch in chunks.
 from __future__ import annotations
 
 import warnings
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
 from . import _arrays, _core
-from ._core import Chain
+from ._core import Chain, InvalidInputError
 from ._results import BucklingAnalysis, Mode
 
 __all__ = ["critical_force", "buckling_modes", "critical_forces", "buckling_loads", "AccuracyWarning"]
@@ -65,7 +65,7 @@ def _check_loads(chain: Chain, method: str, got: Sequence[float], ref: Sequence[
 CHUNK_ROWS = 1 << 16
 
 
-def critical_force(chain: Chain, method: str = "auto") -> float:
+def critical_force(chain: Chain, method: str = "auto", gradient: bool = False) -> Any:
     """Critical (lowest) buckling load of a straight chain.
 
     The tip is guided along the chain's axis and loaded in compression; the result is the
@@ -79,11 +79,20 @@ def critical_force(chain: Chain, method: str = "auto") -> float:
         ``"paper"``: the paper's Algorithm 1 (eigenvalues of ``B^-1 A``); ``"dense"``: the
         symmetric-definite pencil, all modes, O(n^3); ``"banded"``: the lowest mode in O(n);
         ``"auto"``: banded (the fastest and most accurate at every n).
+    gradient : bool
+        Also return the exact derivatives: ``(force, d_lengths, d_stiffness)`` (a
+        :class:`~chainstiff.Gradient`), from the banded solver's certified load and mode by
+        first-order eigenvalue perturbation (``method`` must be ``"auto"`` or ``"banded"``).
+        Where the lowest load is double the derivative does not exist: a
+        :class:`~chainstiff.NonDifferentiableWarning` is issued, ``.degenerate`` is True and
+        the values are one-sided (a supergradient in the stiffnesses). See the guide's
+        "Design" section.
 
     Returns
     -------
     float
         The critical force, ``>= 0``; ``0.0`` for a mechanism (two or more passive joints).
+        With ``gradient=True`` a ``(force, d_lengths, d_stiffness)`` tuple.
 
     Raises
     ------
@@ -109,11 +118,24 @@ def critical_force(chain: Chain, method: str = "auto") -> float:
     2.0
     >>> round(cs.critical_force(cs.Chain.uniform(4), method="paper"), 4)  # paper Table 3
     0.924
+    >>> f, dL, dk = cs.critical_force(cs.Chain([1, 1], [0, 1]), gradient=True)
+    >>> [round(float(v), 12) for v in dk]   # F = k2 (1/L1 + 1/L2)
+    [1.0, 2.0]
     """
+    if gradient:
+        return _design_gradient(chain, method)
     f = _core.critical_force(chain, method)
     if method in ("paper", "dense"):
         _check_loads(chain, method, [f], [_core.critical_force(chain, "banded")])
     return f
+
+
+def _design_gradient(chain: Chain, method: str) -> Any:
+    from ._design import critical_force_gradient
+
+    if method not in ("auto", "banded"):
+        raise InvalidInputError(f"method must be 'auto' or 'banded' with gradient=True, got {method!r}")
+    return critical_force_gradient(chain)
 
 
 def _mode(d: dict) -> Mode:
@@ -190,7 +212,8 @@ def critical_forces(
     on_invalid: str = "raise",
     progress: bool = False,
     row_offset: int = 0,
-):
+    gradient: bool = False,
+) -> Any:
     """Critical forces of many straight chains at once, in parallel.
 
     Parameters
@@ -213,6 +236,10 @@ def critical_forces(
     row_offset : int
         Global index of the first row, for error messages when the caller works in chunks
         (row ``b`` of this call is reported as ``row_offset + b``).
+    gradient : bool
+        Also return the derivatives of each row: ``(F (B,), dL (B, n), dk (B, n))`` (a
+        :class:`~chainstiff.BatchGradient`; ``.degenerate`` flags rows whose lowest load is
+        double), as in :func:`critical_force`. Bad rows are NaN in all three.
 
     Returns
     -------
@@ -238,6 +265,10 @@ def critical_forces(
     rows = _arrays.as_rows(lengths, stiffness)
     L, K = rows.lengths, rows.stiffness
     out = np.empty(L.shape[0])
+    if gradient:
+        from ._design import critical_forces_gradient
+
+        return critical_forces_gradient(L, K, threads, on_invalid, progress)
 
     def chunk(start: int, stop: int) -> None:
         out[start:stop] = _core.critical_forces_at(

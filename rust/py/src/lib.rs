@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 mod buckling;
 mod chain;
 mod convert;
+mod design;
 mod equilibrium;
 mod errors;
 mod pool;
@@ -35,5 +36,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     equilibrium::register(m)?;
     sweep::register(m)?;
     m.add("MAX_THREADS", pool::MAX_THREADS)?;
+    design::register(m)?;
     Ok(())
 }

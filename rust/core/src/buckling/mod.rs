@@ -22,6 +22,7 @@ pub mod dense;
 pub mod loads;
 pub mod paper;
 pub mod pencil;
+pub mod sensitivity;
 pub mod spectrum;
 
 use std::fmt;
