@@ -38,11 +38,10 @@ def peak_rss_mb(argv):
 
 
 def main() -> None:
+    import chainstiff as cs
     import pyarrow as pa
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
-
-    import chainstiff as cs
 
     rows = int(float(sys.argv[1])) if len(sys.argv) > 1 else 10**6
     rng = np.random.default_rng(0)
@@ -74,10 +73,9 @@ def main() -> None:
         t, rss = peak_rss_mb(["sweep", src, "--out", os.path.join(d, out), "--no-progress"] + extra)
         print(f"{name:<44} {t:8.2f} {base:9.2f} {t / base:6.2f} {rss:7.0f}")
 
+    import chainstiff.dask as csd
     import dask
     import dask.array as da
-
-    import chainstiff.dask as csd
 
     direct = best(lambda: cs.critical_forces(L, K))
     chunk = max(rows // 16, 1)
