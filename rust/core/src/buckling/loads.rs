@@ -17,8 +17,9 @@
 
 use rayon::prelude::*;
 
-use super::banded::{self, Banded};
+use super::banded::Banded;
 use super::batch::{OnInvalid, RowError};
+use super::spectrum;
 use super::{buckling_modes, Method, Mode};
 use crate::chain::{validate, Chain};
 use crate::error::{Error, Result};
@@ -99,12 +100,12 @@ fn solve_row(
     };
     match resolve(method) {
         Method::Banded => {
-            let v = ws.loads(l, k, count)?;
+            let v = spectrum::lowest_loads(ws, l, k, count)?;
             fill(loads, &v)?;
             if want_mode {
                 // The first mode of `analysis(.., 1)` is that of `analysis(.., count)`: the
                 // first load and its shape are computed before any later one.
-                let a = banded::analysis(l, k, 1)?;
+                let a = spectrum::analysis(l, k, Some(1))?;
                 Ok(a.modes.into_iter().next())
             } else {
                 Ok(None)

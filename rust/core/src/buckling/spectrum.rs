@@ -571,6 +571,23 @@ pub fn loads(lengths: &[f64], stiffness: &[f64], count: Option<usize>) -> Result
     Ok(v)
 }
 
+/// The lowest `take` loads of a validated chain, exactly as [`analysis`] reports them (so
+/// batch paths give the same numbers as single calls). dqds is O(n^2) for all loads,
+/// Laguerre O(n) per load: the latter for a few modes of a long chain.
+pub fn lowest_loads(
+    ws: &mut Banded,
+    lengths: &[f64],
+    stiffness: &[f64],
+    take: usize,
+) -> Result<Vec<f64>> {
+    let m = lengths.len().saturating_sub(1);
+    if take.saturating_mul(4) <= m && m > 64 {
+        ws.loads(lengths, stiffness, take)
+    } else {
+        loads(lengths, stiffness, Some(take))
+    }
+}
+
 /// The lowest `count` modes (every mode for `None`): certified loads ([`loads`], or the
 /// banded solver's Laguerre iteration for a few modes of a long chain) and twisted-
 /// factorisation shapes. Errors: [`Error::OutOfMemory`] when the `count x n` angles cannot be
@@ -594,12 +611,7 @@ pub fn analysis(
         n,
         take.saturating_mul(n).saturating_mul(2),
     )?);
-    // dqds is O(n^2) for all loads; Laguerre O(n) per load: the latter for a few modes.
-    let loads = if take.saturating_mul(4) <= m && m > 64 {
-        Banded::new().loads(lengths, stiffness, take)?
-    } else {
-        loads(lengths, stiffness, Some(take))?
-    };
+    let loads = lowest_loads(&mut Banded::new(), lengths, stiffness, take)?;
     let sp = Spectrum::new(lengths, stiffness)?;
     let what = "the twisted factorisation";
     let mut sc = Scratch {
