@@ -15,9 +15,11 @@
 //! The pure-NumPy twin `chainstiff.reference` follows the same rules and tolerances.
 
 pub mod batch;
+pub mod bordered;
 pub mod curve;
 pub mod descent;
 pub mod events;
+pub mod follow_long;
 pub mod force;
 pub mod grid;
 pub mod kkt;

@@ -1,0 +1,947 @@
+//! The KKT system in absolute link angles: a tridiagonal matrix bordered by two rows and
+//! columns, solved and classified in O(n).
+//!
+//! In absolute angles `theta_j = q_1 + ... + q_j` the strain energy
+//! `E = 1/2 sum_j k_j (theta_j - theta_{j-1} - q0_j)^2` has the tridiagonal Hessian
+//! `K_theta` (`d_j = k_j + k_{j+1}`, `e_j = -k_{j+1}`), and the load part of the Lagrangian
+//! `-F . tip` is diagonal: `d2/dtheta_j^2 (-fx x - fy y) = fx L_j cos theta_j + fy L_j sin theta_j`.
+//! The tip Jacobian has the two dense rows `dx/dtheta_j = -L_j sin theta_j`,
+//! `dy/dtheta_j = L_j cos theta_j`. So the symmetric KKT matrix
+//!
+//! ```text
+//! M = [[T, J^T], [J, 0]],   T = K_theta + diag(fx L cos theta + fy L sin theta) - sigma G
+//! ```
+//!
+//! is a tridiagonal `T` bordered by `J`. With `Y = T^-1 J^T` (two tridiagonal solves) and the
+//! 2 x 2 Schur complement `S = J Y`, `M [x; nu] = [r; g]` is `nu = S^-1 (J T^-1 r - g)`,
+//! `x = T^-1 r - Y nu`: O(n) per Newton step.
+//!
+//! Stability. `G = D^T D` (`q = D theta`) is the metric of the relative angles: the pencil
+//! `(Z^T T Z, Z^T G Z)` on the null space of `J` has the eigenvalues of the reduced Hessian
+//! `Z_q^T H_q Z_q - sigma` in relative angles with an orthonormal `Z_q`. By Haynsworth's
+//! inertia additivity `In(M) = In(T) + In(-S)`, and `In(M) = In(Z^T T Z) + (r, r, 0)` for a
+//! Jacobian of rank `r`, so the number of eigenvalues of the reduced Hessian below `sigma` is
+//! `neg(T) + pos(S) - r`, read off the pivot signs of the `LDL^T` of `T` (Sylvester) and the
+//! 2 x 2 `S`.
+//!
+//! Zero pivots. Passive joints (`k_i = 0`) make `K_theta` singular, so `T` may be singular
+//! while `M` is not. A pivot below `1e-4` of its row's size is replaced by one of the row's
+//! size (the factor is then that of `T_eps = T + U D U^T`, `U` the unit columns of the
+//! replaced pivots, `D` the changes), and the change is undone exactly: solves by Woodbury,
+//! `M^-1 = M_eps^-1 + W C^-1 W^T` with `W = M_eps^-1 U`, `C = D^-1 - U^T W`; inertia by
+//! Haynsworth on `[[M_eps, U], [U^T, D^-1]]`: `In(M) = In(M_eps) + In(C) - In(D)`. Two steps
+//! of iterative refinement against the true `T` polish the solve.
+// The kernels index several arrays of the same length in one loop, as the equations do;
+// `!(x >= y)` is deliberate: it is also true for NaN.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
+use nalgebra::{Matrix2, Vector2};
+
+use super::{kkt::KKT_TOL, reduced::INERTIA_TOL, tscale, Equilibrium, Kind};
+use crate::alloc;
+use crate::chain::Chain;
+use crate::error::Result;
+use crate::kinematics::energy;
+use crate::shape::equilibrium_label;
+
+const WHAT: &str = "a bordered KKT buffer";
+
+pub(crate) fn zeros(n: usize) -> Result<Vec<f64>> {
+    alloc::try_filled(WHAT, n, n, 0.0)
+}
+
+/// Link projections at the angles `q`: `c_j = L_j cos theta_j`, `s_j = L_j sin theta_j` and
+/// the suffix sums `Sx_i = sum_{j>=i} c_j`, `Sy_i = sum_{j>=i} s_j` (relative-angle Jacobian).
+pub struct Links {
+    pub c: Vec<f64>,
+    pub s: Vec<f64>,
+    pub sx: Vec<f64>,
+    pub sy: Vec<f64>,
+}
+
+impl Links {
+    pub fn new(lengths: &[f64], q: &[f64]) -> Result<Links> {
+        let n = lengths.len();
+        let (mut c, mut s) = (zeros(n)?, zeros(n)?);
+        let (mut sx, mut sy) = (zeros(n)?, zeros(n)?);
+        let mut th = 0.0;
+        for j in 0..n {
+            th += q[j];
+            c[j] = lengths[j] * th.cos();
+            s[j] = lengths[j] * th.sin();
+        }
+        let (mut ax, mut ay) = (0.0, 0.0);
+        for j in (0..n).rev() {
+            ax += c[j];
+            ay += s[j];
+            sx[j] = ax;
+            sy[j] = ay;
+        }
+        Ok(Links { c, s, sx, sy })
+    }
+    pub fn tip(&self) -> Vector2<f64> {
+        Vector2::new(self.sx[0], self.sy[0])
+    }
+    /// Rank of the relative-angle Jacobian `[[-Sy], [Sx]]`, decided against `1e-10 sum L` on
+    /// its singular values (the same rule as the dense null basis).
+    fn rank(&self, sum_l: f64) -> usize {
+        let (mut aa, mut ab, mut bb) = (0.0, 0.0, 0.0);
+        for i in 0..self.sx.len() {
+            let (a, b) = (-self.sy[i], self.sx[i]);
+            aa += a * a;
+            ab += a * b;
+            bb += b * b;
+        }
+        let disc = (0.25 * (aa - bb) * (aa - bb) + ab * ab).sqrt();
+        let l1 = 0.5 * (aa + bb) + disc;
+        let l2 = ((aa * bb - ab * ab) / l1.max(1e-300)).max(0.0);
+        let thr = 1e-10 * sum_l.max(1e-300);
+        (l1.sqrt() > thr) as usize + (l2.sqrt() > thr) as usize
+    }
+}
+
+/// Spring torques `tau_i = k_i (q_i - q0_i)` and the relative-angle residual
+/// `r_i = tau_i - (-Sy_i fx + Sx_i fy)` (the gradient of the Lagrangian in `q`).
+fn q_residual(chain: &Chain, lk: &Links, q: &[f64], f: Vector2<f64>) -> Result<Vec<f64>> {
+    let k = chain.stiffness();
+    let q0 = chain.initial_angles();
+    let mut r = zeros(q.len())?;
+    for i in 0..q.len() {
+        r[i] = k[i] * (q[i] - q0[i]) - (-lk.sy[i] * f.x + lk.sx[i] * f.y);
+    }
+    Ok(r)
+}
+
+/// `theta`-gradient from the `q`-gradient: `g_theta_j = g_q_j - g_q_{j+1}` (`q = D theta`).
+fn to_theta_gradient(gq: &[f64]) -> Result<Vec<f64>> {
+    let n = gq.len();
+    let mut g = zeros(n)?;
+    for j in 0..n {
+        g[j] = gq[j] - if j + 1 < n { gq[j + 1] } else { 0.0 };
+    }
+    Ok(g)
+}
+
+/// `q`-increment of a `theta`-increment: `dq_j = dtheta_j - dtheta_{j-1}`.
+pub(crate) fn to_q(dth: &[f64]) -> Result<Vec<f64>> {
+    let mut dq = zeros(dth.len())?;
+    let mut prev = 0.0;
+    for (o, &v) in dq.iter_mut().zip(dth) {
+        *o = v - prev;
+        prev = v;
+    }
+    Ok(dq)
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// The guarded `LDL^T` of `T = K_theta + diag(fx c + fy s) - sigma G` and the bordered solve.
+pub(crate) struct Bordered {
+    d: Vec<f64>,
+    e: Vec<f64>,
+    piv: Vec<f64>,
+    l: Vec<f64>,
+    /// Rows of `J` (theta): `a = -s` (x), `b = c` (y).
+    a: Vec<f64>,
+    b: Vec<f64>,
+    ya: Vec<f64>,
+    yb: Vec<f64>,
+    s: Matrix2<f64>,
+    s_inv: Option<Matrix2<f64>>,
+    /// Replaced pivots `(j, delta_j)`: the factor is that of `T_eps = T + sum delta_j e_j e_j^T`.
+    fixes: Vec<(usize, f64)>,
+    /// `M_eps^-1 [e_j; 0]` per replaced pivot and the LU of the capacitance
+    /// `C = D^-1 - U^T M_eps^-1 U` (Woodbury), with the inertia correction it implies.
+    w: Vec<(Vec<f64>, Vector2<f64>)>,
+    cap: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
+    cap_neg: usize,
+    d_neg: usize,
+    neg_t: usize,
+    rank: usize,
+}
+
+/// Most replaced pivots handled exactly (each is a passive joint or a pivot through zero;
+/// a non-singular KKT matrix has at most two in exact arithmetic).
+const MAX_FIXES: usize = 16;
+
+impl Bordered {
+    /// Factors `M` at the angles `q` under the force `f`, with the metric shift `sigma`.
+    pub fn new(chain: &Chain, lk: &Links, f: Vector2<f64>, sigma: f64) -> Result<Bordered> {
+        let n = chain.n();
+        let k = chain.stiffness();
+        let mut d = zeros(n)?;
+        let mut e = zeros(n.saturating_sub(1))?;
+        for j in 0..n {
+            let kn = if j + 1 < n { k[j + 1] } else { 0.0 };
+            let gjj = if j + 1 < n { 2.0 } else { 1.0 };
+            d[j] = k[j] + kn + f.x * lk.c[j] + f.y * lk.s[j] - sigma * gjj;
+            if j + 1 < n {
+                e[j] = -kn + sigma;
+            }
+        }
+        let scale = d
+            .iter()
+            .chain(e.iter())
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+            .max(1e-300);
+        let mut piv = zeros(n)?;
+        let mut l = zeros(n.saturating_sub(1))?;
+        let mut fixes = Vec::new();
+        let mut neg_t = 0;
+        for j in 0..n {
+            let mut p = d[j];
+            if j > 0 {
+                p -= e[j - 1] * l[j - 1];
+            }
+            let row = (d[j].abs()
+                + if j > 0 { e[j - 1].abs() } else { 0.0 }
+                + if j + 1 < n { e[j].abs() } else { 0.0 })
+            .max(1e-14 * scale);
+            // a pivot below 1e-4 of its row would amplify round-off: replace it by a pivot of
+            // the row's size and undo the change exactly (Woodbury) below
+            if !(p.abs() >= 1e-4 * row) {
+                let pn = if p < 0.0 { -row } else { row };
+                fixes.push((j, pn - if p.is_finite() { p } else { 0.0 }));
+                p = pn;
+            }
+            if p < 0.0 {
+                neg_t += 1;
+            }
+            piv[j] = p;
+            if j + 1 < n {
+                l[j] = e[j] / p;
+            }
+        }
+        let mut a = zeros(n)?;
+        for j in 0..n {
+            a[j] = -lk.s[j];
+        }
+        let b = lk.c.clone();
+        let mut m = Bordered {
+            d,
+            e,
+            piv,
+            l,
+            ya: Vec::new(),
+            yb: Vec::new(),
+            a,
+            b,
+            s: Matrix2::zeros(),
+            s_inv: None,
+            fixes,
+            w: Vec::new(),
+            cap: None,
+            cap_neg: 0,
+            d_neg: 0,
+            neg_t,
+            rank: lk.rank(chain.total_length()),
+        };
+        m.ya = m.tri_solve(&m.a)?;
+        m.yb = m.tri_solve(&m.b)?;
+        let dot = |u: &[f64], v: &[f64]| u.iter().zip(v).map(|(x, y)| x * y).sum::<f64>();
+        m.s = Matrix2::new(
+            dot(&m.a, &m.ya),
+            dot(&m.a, &m.yb),
+            dot(&m.b, &m.ya),
+            dot(&m.b, &m.yb),
+        );
+        m.s = 0.5 * (m.s + m.s.transpose());
+        m.s_inv =
+            m.s.try_inverse()
+                .filter(|i| i.iter().all(|v| v.is_finite()));
+        let r = m.fixes.len();
+        if r > 0 && r <= MAX_FIXES {
+            let mut w = Vec::with_capacity(r);
+            for &(j, _) in &m.fixes {
+                let mut ej = zeros(n)?;
+                ej[j] = 1.0;
+                match m.solve_eps(&ej, Vector2::zeros())? {
+                    Some(x) => w.push(x),
+                    None => break,
+                }
+            }
+            if w.len() == r {
+                let mut c = nalgebra::DMatrix::zeros(r, r);
+                for (ia, &(ja, da)) in m.fixes.iter().enumerate() {
+                    for (ib, wb) in w.iter().enumerate() {
+                        c[(ia, ib)] = -wb.0[ja];
+                    }
+                    c[(ia, ia)] += 1.0 / da;
+                }
+                let c = 0.5 * (&c + c.transpose());
+                m.d_neg = m.fixes.iter().filter(|x| x.1 < 0.0).count();
+                m.cap_neg = nalgebra::SymmetricEigen::try_new(c.clone(), 1e-15, 1000)
+                    .map(|e| e.eigenvalues.iter().filter(|&&v| v < 0.0).count())
+                    .unwrap_or(0);
+                m.cap = Some(c.lu());
+                m.w = w;
+            }
+        }
+        Ok(m)
+    }
+
+    fn tri_solve(&self, r: &[f64]) -> Result<Vec<f64>> {
+        let n = self.d.len();
+        let mut z = zeros(n)?;
+        for j in 0..n {
+            z[j] = r[j] - if j > 0 { self.l[j - 1] * z[j - 1] } else { 0.0 };
+        }
+        for j in 0..n {
+            z[j] /= self.piv[j];
+        }
+        for j in (0..n.saturating_sub(1)).rev() {
+            z[j] -= self.l[j] * z[j + 1];
+        }
+        Ok(z)
+    }
+
+    /// One solve with `M_eps` (the factor with the replaced pivots).
+    fn solve_eps(&self, r: &[f64], g: Vector2<f64>) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+        let Some(si) = self.s_inv else {
+            return Ok(None);
+        };
+        let mut w = self.tri_solve(r)?;
+        let jw = Vector2::new(
+            self.a.iter().zip(&w).map(|(x, y)| x * y).sum::<f64>(),
+            self.b.iter().zip(&w).map(|(x, y)| x * y).sum::<f64>(),
+        );
+        let nu = si * (jw - g);
+        for j in 0..w.len() {
+            w[j] -= self.ya[j] * nu.x + self.yb[j] * nu.y;
+        }
+        Ok(Some((w, nu)))
+    }
+
+    /// One solve with `M = M_eps - U D U^T` by Woodbury:
+    /// `M^-1 b = M_eps^-1 b + W C^-1 U^T M_eps^-1 b`.
+    fn solve_once(&self, r: &[f64], g: Vector2<f64>) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+        let Some((mut x, mut nu)) = self.solve_eps(r, g)? else {
+            return Ok(None);
+        };
+        if self.fixes.is_empty() {
+            return Ok(Some((x, nu)));
+        }
+        let Some(cap) = &self.cap else {
+            return Ok(None);
+        };
+        let ub = nalgebra::DVector::from_iterator(
+            self.fixes.len(),
+            self.fixes.iter().map(|&(j, _)| x[j]),
+        );
+        let Some(z) = cap.solve(&ub) else {
+            return Ok(None);
+        };
+        for (c, (wx, wn)) in self.w.iter().enumerate() {
+            for j in 0..x.len() {
+                x[j] += wx[j] * z[c];
+            }
+            nu += wn * z[c];
+        }
+        Ok(Some((x, nu)))
+    }
+
+    /// Residual `[r - T x - J^T nu; g - J x]` with the true `T`.
+    fn residual(
+        &self,
+        r: &[f64],
+        g: Vector2<f64>,
+        x: &[f64],
+        nu: Vector2<f64>,
+    ) -> Result<(Vec<f64>, Vector2<f64>)> {
+        let n = x.len();
+        let mut res = zeros(n)?;
+        let mut jx = Vector2::zeros();
+        for j in 0..n {
+            let mut tx = self.d[j] * x[j];
+            if j > 0 {
+                tx += self.e[j - 1] * x[j - 1];
+            }
+            if j + 1 < n {
+                tx += self.e[j] * x[j + 1];
+            }
+            res[j] = r[j] - tx - self.a[j] * nu.x - self.b[j] * nu.y;
+            jx.x += self.a[j] * x[j];
+            jx.y += self.b[j] * x[j];
+        }
+        Ok((res, g - jx))
+    }
+
+    /// Solves `M [x; nu] = [r; g]`, with one step of iterative refinement against the true `T`
+    /// when pivots were replaced. `None` when `M` is singular (numerically so).
+    pub fn solve(&self, r: &[f64], g: Vector2<f64>) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+        let Some((mut x, mut nu)) = self.solve_once(r, g)? else {
+            return Ok(None);
+        };
+        if !self.fixes.is_empty() {
+            for _ in 0..2 {
+                let (rr, rg) = self.residual(r, g, &x, nu)?;
+                let Some((dx, dnu)) = self.solve_once(&rr, rg)? else {
+                    return Ok(None);
+                };
+                for j in 0..x.len() {
+                    x[j] += dx[j];
+                }
+                nu += dnu;
+            }
+        }
+        let ok = x.iter().all(|v| v.is_finite()) && nu.x.is_finite() && nu.y.is_finite();
+        Ok(ok.then_some((x, nu)))
+    }
+
+    /// Number of eigenvalues of the reduced Hessian below the shift:
+    /// `neg(M) - rank` with `neg(M) = neg(T_eps) + pos(S_eps) + neg(C) - neg(D)`
+    /// (Haynsworth on `M_eps` and on `[[M_eps, U], [U^T, D^-1]]`).
+    pub fn reduced_negative(&self) -> usize {
+        let s = &self.s;
+        let big = s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let tr = s[(0, 0)] + s[(1, 1)];
+        let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
+        let disc = (0.25 * (s[(0, 0)] - s[(1, 1)]).powi(2) + s[(0, 1)] * s[(1, 0)])
+            .max(0.0)
+            .sqrt();
+        let (l1, l2) = (0.5 * tr + disc, 0.5 * tr - disc);
+        let zero = 1e-13 * big;
+        let pos = if det < 0.0 && self.rank == 2 {
+            1
+        } else {
+            (l1 > zero) as usize + (l2 > zero) as usize
+        };
+        (self.neg_t + pos + self.cap_neg).saturating_sub(self.rank + self.d_neg)
+    }
+
+    /// Solves `T x = r` (force control) by Woodbury on the replaced pivots.
+    fn solve_t(&self, r: &[f64]) -> Result<Vec<f64>> {
+        let mut x = self.tri_solve(r)?;
+        if self.fixes.is_empty() {
+            return Ok(x);
+        }
+        let n = self.d.len();
+        let nf = self.fixes.len();
+        let mut c = nalgebra::DMatrix::zeros(nf, nf);
+        let mut w = Vec::with_capacity(nf);
+        for (ib, &(jb, _)) in self.fixes.iter().enumerate() {
+            let mut ej = zeros(n)?;
+            ej[jb] = 1.0;
+            let wb = self.tri_solve(&ej)?;
+            for (ia, &(ja, _)) in self.fixes.iter().enumerate() {
+                c[(ia, ib)] = -wb[ja];
+            }
+            w.push(wb);
+        }
+        for (ia, &(_, da)) in self.fixes.iter().enumerate() {
+            c[(ia, ia)] += 1.0 / da;
+        }
+        let ub = nalgebra::DVector::from_iterator(nf, self.fixes.iter().map(|&(j, _)| x[j]));
+        match c.lu().solve(&ub) {
+            Some(z) => {
+                for (ci, wc) in w.iter().enumerate() {
+                    for j in 0..n {
+                        x[j] += wc[j] * z[ci];
+                    }
+                }
+            }
+            None => x.iter_mut().for_each(|v| *v = f64::NAN),
+        }
+        Ok(x)
+    }
+
+    /// Negative eigenvalues of `T` itself (force control): `neg(T_eps) + neg(C_T) - neg(D)`
+    /// with the capacitance of `T` alone.
+    pub fn negative_pivots(&self) -> Result<usize> {
+        if self.fixes.is_empty() {
+            return Ok(self.neg_t);
+        }
+        let n = self.d.len();
+        let r = self.fixes.len();
+        let mut c = nalgebra::DMatrix::zeros(r, r);
+        for (ib, &(jb, _)) in self.fixes.iter().enumerate() {
+            let mut ej = zeros(n)?;
+            ej[jb] = 1.0;
+            let w = self.tri_solve(&ej)?;
+            for (ia, &(ja, _)) in self.fixes.iter().enumerate() {
+                c[(ia, ib)] = -w[ja];
+            }
+        }
+        for (ia, &(_, da)) in self.fixes.iter().enumerate() {
+            c[(ia, ia)] += 1.0 / da;
+        }
+        let c = 0.5 * (&c + c.transpose());
+        let cn = nalgebra::SymmetricEigen::try_new(c, 1e-15, 1000)
+            .map(|e| e.eigenvalues.iter().filter(|&&v| v <= 0.0).count())
+            .unwrap_or(r);
+        let dn = self.fixes.iter().filter(|x| x.1 < 0.0).count();
+        Ok((self.neg_t + cn).saturating_sub(dn))
+    }
+}
+
+/// Newton on the KKT system from `(q, F)` towards `target`, in relative angles with O(n)
+/// bordered steps; the same iteration, step cap (0.5 rad on `q`) and acceptance test
+/// ([`KKT_TOL`]) as the dense solver, so it converges to the same state.
+pub fn newton(
+    chain: &Chain,
+    target: Vector2<f64>,
+    q: &[f64],
+    f: Vector2<f64>,
+    maxit: usize,
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+    let sum_l = chain.total_length();
+    let mut q = q.to_vec();
+    let mut f = f;
+    for it in 0..=maxit {
+        crate::cancel::check()?;
+        let lk = Links::new(chain.lengths(), &q)?;
+        let rq = q_residual(chain, &lk, &q, f)?;
+        let et = lk.tip() - target;
+        let ts = tscale(chain, f) + 1e-300;
+        if norm(&rq) <= KKT_TOL * ts && et.norm() <= KKT_TOL * sum_l {
+            return Ok(Some((q, f)));
+        }
+        if it == maxit || !(q.iter().all(|v| v.is_finite()) && f.x.is_finite() && f.y.is_finite()) {
+            return Ok(None);
+        }
+        let m = Bordered::new(chain, &lk, f, 0.0)?;
+        let mut rt = to_theta_gradient(&rq)?;
+        rt.iter_mut().for_each(|v| *v = -*v);
+        let Some((dth, nu)) = m.solve(&rt, -et)? else {
+            return Ok(None);
+        };
+        let mut dq = to_q(&dth)?;
+        let mut df = -nu;
+        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if big > 0.5 {
+            let s = 0.5 / big;
+            dq.iter_mut().for_each(|v| *v *= s);
+            df *= s;
+        }
+        for i in 0..q.len() {
+            q[i] += dq[i];
+        }
+        f += df;
+    }
+    Ok(None)
+}
+
+/// Sensitivities of an equilibrium: `dq / d target` (two columns of length n) and
+/// `dF / d target` (rows fx, fy; columns x, y), from `M [dtheta; nu] = [0; e_k]`,
+/// `dF = -nu`. `None` when `M` is singular.
+#[allow(clippy::type_complexity)]
+pub fn sensitivities(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>)>> {
+    let lk = Links::new(chain.lengths(), q)?;
+    let m = Bordered::new(chain, &lk, f, 0.0)?;
+    let z = zeros(q.len())?;
+    let Some((t0, n0)) = m.solve(&z, Vector2::new(1.0, 0.0))? else {
+        return Ok(None);
+    };
+    let Some((t1, n1)) = m.solve(&z, Vector2::new(0.0, 1.0))? else {
+        return Ok(None);
+    };
+    let df = Matrix2::new(-n0.x, -n1.x, -n0.y, -n1.y);
+    Ok(Some(([to_q(&t0)?, to_q(&t1)?], df)))
+}
+
+/// `dF / d tip` at `(q, F)`, NaN where the KKT matrix is singular.
+pub fn kkt_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<Matrix2<f64>> {
+    Ok(sensitivities(chain, q, f)?
+        .map(|(_, df)| df)
+        .unwrap_or_else(|| Matrix2::from_element(f64::NAN)))
+}
+
+/// Number of eigenvalues of the reduced Hessian `Z_q^T H_q Z_q` (orthonormal `Z_q` in
+/// relative angles) below `sigma`.
+pub fn count_below(chain: &Chain, lk: &Links, f: Vector2<f64>, sigma: f64) -> Result<usize> {
+    Ok(Bordered::new(chain, lk, f, sigma)?.reduced_negative())
+}
+
+/// Strict minimum under displacement control: every eigenvalue of the reduced Hessian
+/// above `1e-9 tscale` (the dense rule). `n == 2`: no free motion, a minimum.
+pub fn is_min(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<bool> {
+    if chain.n() == 2 {
+        return Ok(true);
+    }
+    let lk = Links::new(chain.lengths(), q)?;
+    let tol = INERTIA_TOL * tscale(chain, f);
+    Ok(count_below(chain, &lk, f, tol)? == 0)
+}
+
+/// Stability index: the number of eigenvalues of the reduced Hessian below `1e-9 tscale`.
+pub fn index(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<usize> {
+    if chain.n() == 2 {
+        return Ok(0);
+    }
+    let lk = Links::new(chain.lengths(), q)?;
+    let tol = INERTIA_TOL * tscale(chain, f);
+    count_below(chain, &lk, f, tol)
+}
+
+/// Number of free directions `n - rank J`.
+fn free_dim(chain: &Chain, lk: &Links) -> usize {
+    chain.n() - lk.rank(chain.total_length())
+}
+
+/// Kind from the inertia of the reduced Hessian, its lowest eigenvalue and the unit
+/// direction (relative angles) of its eigenvector: bisection on [`count_below`] (Sturm), then
+/// inverse iteration on the bordered pencil `M(sigma) [x; nu] = [G v; 0]`.
+pub fn classify(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<(Kind, f64, Vec<f64>)> {
+    let n = chain.n();
+    if n == 2 {
+        return Ok((Kind::Min, f64::INFINITY, zeros(n)?));
+    }
+    let lk = Links::new(chain.lengths(), q)?;
+    let m = free_dim(chain, &lk);
+    if m == 0 {
+        return Ok((Kind::Min, f64::INFINITY, zeros(n)?));
+    }
+    let ts = tscale(chain, f);
+    let tol = INERTIA_TOL * ts;
+    let kind = if count_below(chain, &lk, f, tol)? == 0 {
+        Kind::Min
+    } else if count_below(chain, &lk, f, -tol)? == m {
+        Kind::Max
+    } else {
+        Kind::Saddle
+    };
+    let (lam, dir) = lowest_pair(chain, &lk, f)?;
+    Ok((kind, lam, dir))
+}
+
+/// Lowest eigenvalue of the reduced Hessian and its unit eigenvector in relative angles.
+pub(crate) fn lowest_pair(chain: &Chain, lk: &Links, f: Vector2<f64>) -> Result<(f64, Vec<f64>)> {
+    let n = chain.n();
+    let kmax = chain.stiffness().iter().fold(0.0f64, |a, &b| a.max(b));
+    // |H_q| <= max k + |F| sum_j j L_j
+    let wl: f64 = chain
+        .lengths()
+        .iter()
+        .enumerate()
+        .map(|(j, l)| (j + 1) as f64 * l)
+        .sum();
+    let bound = kmax + f.norm() * wl + 1e-300;
+    let (mut lo, mut hi) = (-2.0 * bound, 2.0 * bound);
+    for _ in 0..200 {
+        crate::cancel::check()?;
+        let mid = 0.5 * (lo + hi);
+        if count_below(chain, lk, f, mid)? >= 1 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+        if hi - lo <= 1e-13 * bound {
+            break;
+        }
+    }
+    // inverse iteration just below the eigenvalue
+    let sigma = lo - 1e-10 * bound;
+    let m = Bordered::new(chain, lk, f, sigma)?;
+    let mut v = zeros(n)?;
+    for (j, x) in v.iter_mut().enumerate() {
+        *x = 1.0 + 0.1 * ((j as f64) * 0.7).sin();
+    }
+    let gmul = |x: &[f64]| -> Result<Vec<f64>> {
+        let mut g = zeros(x.len())?;
+        let nn = x.len();
+        for j in 0..nn {
+            let dj = if j + 1 < nn { 2.0 } else { 1.0 };
+            g[j] = dj * x[j]
+                - if j > 0 { x[j - 1] } else { 0.0 }
+                - if j + 1 < nn { x[j + 1] } else { 0.0 };
+        }
+        Ok(g)
+    };
+    for _ in 0..8 {
+        let gv = gmul(&v)?;
+        let Some((x, _)) = m.solve(&gv, Vector2::zeros())? else {
+            break;
+        };
+        let qn = norm(&to_q(&x)?);
+        if !(qn > 0.0 && qn.is_finite()) {
+            break;
+        }
+        v = x.iter().map(|t| t / qn).collect();
+    }
+    let dq = to_q(&v)?;
+    Ok((0.5 * (lo + hi), dq))
+}
+
+/// Builds an [`Equilibrium`] with the O(n) tip stiffness.
+pub(crate) fn build(
+    chain: &Chain,
+    q: Vec<f64>,
+    f: Vector2<f64>,
+    kind: Kind,
+) -> Result<Equilibrium> {
+    let lk = Links::new(chain.lengths(), &q)?;
+    let p = lk.tip();
+    let p0 = Links::new(chain.lengths(), chain.initial_angles())?.tip();
+    let ks = kkt_stiffness(chain, &q, f)?;
+    Ok(Equilibrium {
+        energy: energy(chain, &q),
+        label: equilibrium_label(chain.lengths(), &q),
+        dx: p0.x - p.x,
+        dy: p.y - p0.y,
+        tip_stiffness: ks,
+        q,
+        f,
+        kind,
+    })
+}
+
+/// Force control in O(n): `k (q - q0) = J^T F` with `F` given, damped Newton on the
+/// tridiagonal `T` (the Hessian of the potential in absolute angles) with the dense solver's
+/// step cap (1 rad on `q`) and residual line search; `kind` from the pivot signs of
+/// `T -+ 1e-9 tscale G`.
+pub fn equilibrium_under_force(
+    chain: &Chain,
+    fx: f64,
+    fy: f64,
+    start: Option<&[f64]>,
+) -> Result<Equilibrium> {
+    use crate::error::Error;
+    super::check_finite("fx", fx)?;
+    super::check_finite("fy", fy)?;
+    let f = Vector2::new(fx, fy);
+    let n = chain.n();
+    let mut q = match start {
+        Some(s) => {
+            chain.check_angles("start", s)?;
+            s.to_vec()
+        }
+        None => chain.initial_angles().to_vec(),
+    };
+    const MAXIT: usize = 100;
+    let ts = tscale(chain, f) + 1e-300;
+    let res = |q: &[f64]| -> Result<Vec<f64>> {
+        let lk = Links::new(chain.lengths(), q)?;
+        q_residual(chain, &lk, q, f)
+    };
+    let mut r = res(&q)?;
+    let mut converged = false;
+    for _ in 0..MAXIT {
+        crate::cancel::check()?;
+        let nr = norm(&r);
+        if nr <= KKT_TOL * ts {
+            converged = true;
+            break;
+        }
+        let lk = Links::new(chain.lengths(), &q)?;
+        let m = Bordered::new(chain, &lk, f, 0.0)?;
+        let mut rt = to_theta_gradient(&r)?;
+        rt.iter_mut().for_each(|v| *v = -*v);
+        let dth = m.solve_t(&rt)?;
+        if !dth.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        let mut dq = to_q(&dth)?;
+        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if big > 1.0 {
+            dq.iter_mut().for_each(|v| *v /= big);
+        }
+        let mut a = 1.0;
+        let mut qt = q.clone();
+        let mut rtr = r.clone();
+        for _ in 0..30 {
+            qt = q.iter().zip(&dq).map(|(x, d)| x + a * d).collect();
+            rtr = res(&qt)?;
+            if norm(&rtr) < (1.0 - 1e-4 * a) * nr {
+                break;
+            }
+            a *= 0.5;
+        }
+        q = qt;
+        r = rtr;
+    }
+    if !converged && norm(&r) <= KKT_TOL * ts {
+        converged = true;
+    }
+    if !converged || !q.iter().all(|v| v.is_finite()) {
+        return Err(Error::NoConvergence {
+            method: "force-controlled Newton",
+            iterations: MAXIT,
+            residual: norm(&r) / ts,
+            hint: format!(
+                "no equilibrium found under F=({fx}, {fy}); try another start, or a smaller force"
+            ),
+        });
+    }
+    let lk = Links::new(chain.lengths(), &q)?;
+    let tol = 1e-9 * ts;
+    let kind = if Bordered::new(chain, &lk, f, tol)?.negative_pivots()? == 0 {
+        Kind::Min
+    } else if Bordered::new(chain, &lk, f, -tol)?.negative_pivots()? == n {
+        Kind::Max
+    } else {
+        Kind::Saddle
+    };
+    build(chain, q, f, kind)
+}
+
+/// Moves `q` onto `tip(q) = target` by minimum-norm Gauss-Newton steps in relative angles
+/// (`dq = J^T (J J^T)^-1 e`, capped at 0.3 rad), O(n) each.
+pub(crate) fn project(
+    chain: &Chain,
+    q: &[f64],
+    t: Vector2<f64>,
+    maxit: usize,
+) -> Result<Option<Vec<f64>>> {
+    let sum_l = chain.total_length();
+    let n = chain.n();
+    let mut q = q.to_vec();
+    for _ in 0..maxit {
+        let lk = Links::new(chain.lengths(), &q)?;
+        let e = lk.tip() - t;
+        if e.norm() <= 1e-13 * sum_l {
+            return Ok(Some(q));
+        }
+        let (mut aa, mut ab, mut bb) = (0.0, 0.0, 0.0);
+        for i in 0..n {
+            let (a, b) = (-lk.sy[i], lk.sx[i]);
+            aa += a * a;
+            ab += a * b;
+            bb += b * b;
+        }
+        let jj = Matrix2::new(aa, ab, ab, bb);
+        // pseudo-inverse of J J^T (rank 1 near straight shapes)
+        let eig = jj.symmetric_eigen();
+        let lmax = eig.eigenvalues.max();
+        let mut w = Vector2::zeros();
+        for c in 0..2 {
+            let lam = eig.eigenvalues[c];
+            if lam > 1e-24 * lmax.max(1e-300) {
+                let v = eig.eigenvectors.column(c);
+                w += v * (v.dot(&e) / lam);
+            }
+        }
+        let mut dq = zeros(n)?;
+        for i in 0..n {
+            dq[i] = -lk.sy[i] * w.x + lk.sx[i] * w.y;
+        }
+        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let s = if big > 0.3 { 0.3 / big } else { 1.0 };
+        for i in 0..n {
+            q[i] -= s * dq[i];
+        }
+        if !q.iter().all(|v| v.is_finite()) {
+            return Ok(None);
+        }
+    }
+    let lk = Links::new(chain.lengths(), &q)?;
+    Ok(((lk.tip() - t).norm() <= 1e-11 * sum_l).then_some(q))
+}
+
+/// Least-squares tip force `argmin |k (q - q0) - J^T F|` (relative angles), O(n).
+fn lsq_force(chain: &Chain, lk: &Links, q: &[f64]) -> Vector2<f64> {
+    let k = chain.stiffness();
+    let q0 = chain.initial_angles();
+    let (mut a, mut b, mut c, mut g0, mut g1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..q.len() {
+        let (j0, j1) = (-lk.sy[i], lk.sx[i]);
+        let t = k[i] * (q[i] - q0[i]);
+        a += j0 * j0;
+        b += j0 * j1;
+        c += j1 * j1;
+        g0 += j0 * t;
+        g1 += j1 * t;
+    }
+    let m = Matrix2::new(a, b, b, c);
+    let eig = m.symmetric_eigen();
+    let lmax = eig.eigenvalues.max();
+    let g = Vector2::new(g0, g1);
+    let mut f = Vector2::zeros();
+    for col in 0..2 {
+        let lam = eig.eigenvalues[col];
+        if lam > 1e-20 * lmax.max(1e-300) {
+            let v = eig.eigenvectors.column(col);
+            f += v * (v.dot(&g) / lam);
+        }
+    }
+    f
+}
+
+/// Minimises the strain energy on `tip(q) = target` from `q` in O(n) per iteration: a
+/// projected Newton step on the constraint's tangent with the Hessian shifted by `sigma G`
+/// (Levenberg: the smallest `sigma` that makes the reduced Hessian positive definite, found by
+/// doubling), an Armijo line search on the energy with each trial projected back, negative
+/// curvature followed at near-stationary saddles; polished by KKT Newton and accepted only
+/// as a strict minimum.
+pub(crate) fn constrained_min(
+    chain: &Chain,
+    t: Vector2<f64>,
+    q: &[f64],
+    maxit: usize,
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+    let n = chain.n();
+    let Some(mut q) = project(chain, q, t, 40)? else {
+        return Ok(None);
+    };
+    for _ in 0..maxit {
+        crate::cancel::check()?;
+        let lk = Links::new(chain.lengths(), &q)?;
+        let f = lsq_force(chain, &lk, &q);
+        let ts = tscale(chain, f) + 1e-300;
+        let tol = INERTIA_TOL * ts;
+        let gq = q_residual(chain, &lk, &q, f)?; // Lagrangian gradient; its tangential part
+        let gnorm = norm(&gq);
+        let pd = n == 2 || count_below(chain, &lk, f, tol)? == 0;
+        if gnorm <= 1e-10 * ts && pd {
+            break;
+        }
+        let mut dq;
+        if gnorm <= 1e-8 * ts && !pd {
+            let (_, v) = lowest_pair(chain, &lk, f)?;
+            let slope: f64 = v.iter().zip(&gq).map(|(a, b)| a * b).sum();
+            let s = if slope <= 0.0 { 0.05 } else { -0.05 };
+            dq = v.iter().map(|x| s * x).collect();
+        } else {
+            let mut sigma = 0.0;
+            if !pd {
+                let (lam, _) = lowest_pair(chain, &lk, f)?;
+                sigma = -lam + 1e-6 * ts;
+            }
+            let m = Bordered::new(chain, &lk, f, -sigma)?;
+            let mut rt = to_theta_gradient(&gq)?;
+            rt.iter_mut().for_each(|v| *v = -*v);
+            let Some((dth, _)) = m.solve(&rt, Vector2::zeros())? else {
+                break;
+            };
+            dq = to_q(&dth)?;
+        }
+        let big = dq.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        if big > 0.3 {
+            dq.iter_mut().for_each(|v| *v *= 0.3 / big);
+        }
+        let e0 = energy(chain, &q);
+        let k = chain.stiffness();
+        let q0 = chain.initial_angles();
+        let slope: f64 = (0..n).map(|i| k[i] * (q[i] - q0[i]) * dq[i]).sum();
+        let mut a = 1.0;
+        let mut accepted = None;
+        for _ in 0..40 {
+            let trial: Vec<f64> = (0..n).map(|i| q[i] + a * dq[i]).collect();
+            if let Some(qt) = project(chain, &trial, t, 40)? {
+                let et = energy(chain, &qt);
+                if (et <= e0 + 1e-4 * a * slope.min(0.0) && et < e0)
+                    || (et <= e0 && gnorm <= 1e-8 * ts)
+                {
+                    accepted = Some(qt);
+                    break;
+                }
+            }
+            a *= 0.5;
+        }
+        match accepted {
+            Some(qt) => q = qt,
+            None => break,
+        }
+    }
+    let lk = Links::new(chain.lengths(), &q)?;
+    let f = lsq_force(chain, &lk, &q);
+    let Some((qs, fs)) = newton(chain, t, &q, f, 60)? else {
+        return Ok(None);
+    };
+    Ok(is_min(chain, &qs, fs)?.then_some((qs, fs)))
+}
