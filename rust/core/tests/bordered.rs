@@ -2,8 +2,8 @@
 //! (LU / symmetric eigen on the n x n reduced Hessian) on small chains, where both are exact.
 
 use chainstiff_core::equilibrium::{
-    bordered as bd, follow_long::force_deflection_stable, force_deflection, kkt, reduced,
-    CurveOptions, Follow, Kind,
+    bordered as bd, curve::force_deflection_dense, follow_long::force_deflection_stable, kkt,
+    reduced, CurveOptions, Follow, Kind,
 };
 use chainstiff_core::Chain;
 use nalgebra::Vector2;
@@ -68,7 +68,7 @@ fn dense_sens(
 
 fn compare_curves(c: &Chain, dxs: &[f64], tol: f64) {
     let o = CurveOptions::default();
-    let a = force_deflection(c, dxs, Follow::Stable, 0.0, &o).unwrap();
+    let a = force_deflection_dense(c, dxs, Follow::Stable, 0.0, &o).unwrap();
     let b = force_deflection_stable(c, dxs, 0.0, &o).unwrap();
     let scale = c.stiffness().iter().fold(0.0f64, |m, &v| m.max(v)) / c.total_length();
     for (i, (p, s)) in a.points.iter().zip(&b.points).enumerate() {
@@ -223,7 +223,8 @@ fn force_control_equals_the_dense_solver() {
         let n = 2 + t % 8;
         let c = random_chain(&mut r, n, false, true);
         let (fx, fy) = (-0.3 * r.next(), 0.3 * (r.next() - 0.5));
-        let a = chainstiff_core::equilibrium::equilibrium_under_force(&c, fx, fy, None);
+        let a =
+            chainstiff_core::equilibrium::force::equilibrium_under_force_dense(&c, fx, fy, None);
         let b = bd::equilibrium_under_force(&c, fx, fy, None);
         match (a, b) {
             (Ok(a), Ok(b)) => {

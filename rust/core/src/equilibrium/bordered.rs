@@ -141,7 +141,8 @@ fn norm(v: &[f64]) -> f64 {
 pub(crate) struct Bordered {
     d: Vec<f64>,
     e: Vec<f64>,
-    piv: Vec<f64>,
+    /// Inverse pivots `1 / p_j` of the guarded `LDL^T`.
+    ipiv: Vec<f64>,
     l: Vec<f64>,
     /// Rows of `J` (theta): `a = -s` (x), `b = c` (y).
     a: Vec<f64>,
@@ -199,9 +200,11 @@ impl Bordered {
                 + if j > 0 { e[j - 1].abs() } else { 0.0 }
                 + if j + 1 < n { e[j].abs() } else { 0.0 })
             .max(1e-14 * scale);
-            // a pivot below 1e-4 of its row would amplify round-off: replace it by a pivot of
-            // the row's size and undo the change exactly (Woodbury) below
-            if !(p.abs() >= 1e-4 * row) {
+            // an inner pivot below 1e-4 of its row would amplify round-off in the pivots
+            // after it: replace it by a pivot of the row's size and undo the change exactly
+            // (Woodbury) below. The last pivot feeds no other: only a zero one is replaced.
+            let rel = if j + 1 < n { 1e-4 } else { 1e-13 };
+            if !(p.abs() >= rel * row) {
                 let pn = if p < 0.0 { -row } else { row };
                 fixes.push((j, pn - if p.is_finite() { p } else { 0.0 }));
                 p = pn;
@@ -209,7 +212,7 @@ impl Bordered {
             if p < 0.0 {
                 neg_t += 1;
             }
-            piv[j] = p;
+            piv[j] = 1.0 / p;
             if j + 1 < n {
                 l[j] = e[j] / p;
             }
@@ -222,7 +225,7 @@ impl Bordered {
         let mut m = Bordered {
             d,
             e,
-            piv,
+            ipiv: piv,
             l,
             ya: Vec::new(),
             yb: Vec::new(),
@@ -282,17 +285,24 @@ impl Bordered {
         Ok(m)
     }
 
+    /// `T_eps^-1 r`: forward `z_j = r_j - l_{j-1} z_{j-1}`, back `x_j = z_j / p_j - l_j x_{j+1}`.
     fn tri_solve(&self, r: &[f64]) -> Result<Vec<f64>> {
         let n = self.d.len();
         let mut z = zeros(n)?;
-        for j in 0..n {
-            z[j] = r[j] - if j > 0 { self.l[j - 1] * z[j - 1] } else { 0.0 };
+        let mut prev = 0.0;
+        for ((zj, &rj), &lj) in z
+            .iter_mut()
+            .zip(r)
+            .zip(std::iter::once(&0.0).chain(&self.l))
+        {
+            prev = rj - lj * prev;
+            *zj = prev;
         }
-        for j in 0..n {
-            z[j] /= self.piv[j];
-        }
-        for j in (0..n.saturating_sub(1)).rev() {
-            z[j] -= self.l[j] * z[j + 1];
+        let mut next = 0.0;
+        for j in (0..n).rev() {
+            let lj = if j + 1 < n { self.l[j] } else { 0.0 };
+            next = z[j] * self.ipiv[j] - lj * next;
+            z[j] = next;
         }
         Ok(z)
     }

@@ -577,8 +577,23 @@ pub(crate) fn check_opts(opts: &CurveOptions) -> Result<()> {
     Ok(())
 }
 
-/// Force-deflection curve of the sweep `dx_values` at fixed `dy` (DESIGN §4).
+/// Force-deflection curve of the sweep `dx_values` at fixed `dy` (DESIGN §4): `Stable` by the
+/// O(n) bordered kernels ([`super::follow_long`]), `Global` by the grid.
 pub fn force_deflection(
+    chain: &Chain,
+    dx_values: &[f64],
+    follow: Follow,
+    dy: f64,
+    opts: &CurveOptions,
+) -> Result<Curve> {
+    match follow {
+        Follow::Stable => super::follow_long::force_deflection_stable(chain, dx_values, dy, opts),
+        Follow::Global => force_deflection_dense(chain, dx_values, follow, dy, opts),
+    }
+}
+
+/// The same curve with the dense kernels (O(n^3) per step; kept as the check of the O(n) path).
+pub fn force_deflection_dense(
     chain: &Chain,
     dx_values: &[f64],
     follow: Follow,

@@ -25,9 +25,20 @@ fn norm(v: &[f64]) -> f64 {
 }
 
 /// Equilibrium of `chain` under the tip force `(fx, fy)` (force control), from `start`
-/// (default `q0`). `kind` from the eigenvalues of `H` (tolerance `1e-9 tscale`).
-/// [`Error::NoConvergence`] when no equilibrium is found within 100 iterations.
+/// (default `q0`), by the O(n) tridiagonal Newton of [`super::bordered`].
 pub fn equilibrium_under_force(
+    chain: &Chain,
+    fx: f64,
+    fy: f64,
+    start: Option<&[f64]>,
+) -> Result<Equilibrium> {
+    super::bordered::equilibrium_under_force(chain, fx, fy, start)
+}
+
+/// The same with dense Newton on `H` in relative angles (O(n^3) per step; the check of the
+/// O(n) path). `kind` from the eigenvalues of `H` (tolerance `1e-9 tscale`).
+/// [`Error::NoConvergence`] when no equilibrium is found within 100 iterations.
+pub fn equilibrium_under_force_dense(
     chain: &Chain,
     fx: f64,
     fy: f64,

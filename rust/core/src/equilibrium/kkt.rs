@@ -195,5 +195,5 @@ pub fn tip_stiffness(chain: &Chain, q: &[f64], fx: f64, fy: f64) -> Result<Matri
     chain.check_angles("angles", q)?;
     super::check_finite("fx", fx)?;
     super::check_finite("fy", fy)?;
-    Ok(kkt_stiffness(chain, q, Vector2::new(fx, fy)))
+    super::bordered::kkt_stiffness(chain, q, Vector2::new(fx, fy))
 }
