@@ -1,5 +1,6 @@
 //! The planar serial chain: link lengths, joint stiffnesses and the unloaded shape (DESIGN §1).
 
+use crate::alloc::try_filled;
 use crate::error::{Error, Result};
 
 /// A validated planar chain of `n >= 2` rigid links joined by elastic revolute joints.
@@ -114,7 +115,7 @@ impl Chain {
         validate(&lengths, &stiffness)?;
         let n = lengths.len();
         let initial_angles = match initial_angles {
-            None => vec![0.0; n],
+            None => try_filled("the initial angles", n, n, 0.0)?,
             Some(q0) => {
                 if q0.len() != n {
                     return Err(Error::invalid(
@@ -142,6 +143,10 @@ impl Chain {
 
     /// `n` equal links of `length` and equal joints of `stiffness`; `passive_base` makes
     /// joint 1 passive (`k_1 = 0`), as in the paper's 2- and 3-link examples.
+    ///
+    /// Errors: [`Error::InvalidInput`] for `n < 2` or a bad `length`/`stiffness`;
+    /// [`Error::OutOfMemory`] (naming `n` and the bytes) when the three arrays of `n` values
+    /// cannot be allocated (e.g. `n = 10^10` needs 3 x 80 GB), never an abort.
     pub fn uniform(n: usize, length: f64, stiffness: f64, passive_base: bool) -> Result<Self> {
         if n < 2 {
             return Err(Error::invalid("n", None, format!("must be >= 2, got {n}")));
@@ -160,11 +165,15 @@ impl Chain {
                 format!("must be finite and > 0, got {stiffness}"),
             ));
         }
-        let mut k = vec![stiffness; n];
+        let l = try_filled("the link lengths", n, n, length)?;
+        let mut k = try_filled("the joint stiffnesses", n, n, stiffness)?;
         if passive_base {
-            k[0] = 0.0;
+            if let Some(k0) = k.first_mut() {
+                *k0 = 0.0;
+            }
         }
-        Chain::new(vec![length; n], k, None)
+        let q0 = try_filled("the initial angles", n, n, 0.0)?;
+        Chain::new(l, k, Some(q0))
     }
 
     /// Number of links (= number of joints).
@@ -265,5 +274,26 @@ mod tests {
         assert_eq!(c.total_length(), 6.0);
         assert!(c.is_straight());
         assert!(Chain::uniform(1, 1.0, 1.0, false).is_err());
+    }
+
+    #[test]
+    fn impossible_uniform_sizes_are_out_of_memory_errors() {
+        // 2^62 values overflow a byte count; 2^58 values (2 EiB) exceed any address space.
+        for n in [1usize << 62, 1 << 58, usize::MAX] {
+            match Chain::uniform(n, 1.0, 1.0, false) {
+                Err(Error::OutOfMemory { n: got, bytes, .. }) => {
+                    assert_eq!(got, n);
+                    assert_eq!(bytes, n as u128 * 8);
+                }
+                other => panic!("n = {n}: {other:?}"),
+            }
+        }
+        let e = Chain::uniform(1 << 58, 1.0, 1.0, true)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("288230376151711744 links") && e.contains("2305843009213693952 bytes"),
+            "{e}"
+        );
     }
 }

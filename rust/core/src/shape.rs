@@ -54,42 +54,48 @@ pub fn label(half_waves: usize, signs: &str) -> &'static str {
 }
 
 /// Node lateral displacements of a buckling mode, `y_j = sum_{s<=j} L_s theta_s`
-/// for `j = 1..n-1` (linearised kinematics).
+/// for `j = 1..n-1` (linearised kinematics). `q` has one angle per link; the result has one
+/// entry per inner node present in both (empty for fewer than two links).
 pub fn mode_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
-    let n = lengths.len();
-    let mut out = Vec::with_capacity(n.saturating_sub(1));
+    let inner = lengths.len().min(q.len()).saturating_sub(1);
     let (mut theta, mut y) = (0.0, 0.0);
-    for j in 0..n - 1 {
-        theta += q[j];
-        y += lengths[j] * theta;
-        out.push(y);
-    }
-    out
+    lengths
+        .iter()
+        .zip(q)
+        .take(inner)
+        .map(|(&l, &qj)| {
+            theta += qj;
+            y += l * theta;
+            y
+        })
+        .collect()
 }
 
 /// Signed distances of the inner nodes `1..n-1` of a configuration from its chord (the
-/// line from the base to the tip), positive to the left of the chord.
+/// line from the base to the tip), positive to the left of the chord. Empty for fewer than
+/// two links (or angles).
 pub fn chord_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
-    let n = lengths.len();
-    let mut pts = Vec::with_capacity(n);
     let (mut theta, mut x, mut y) = (0.0f64, 0.0f64, 0.0f64);
-    for j in 0..n {
-        theta += q[j];
-        x += lengths[j] * theta.cos();
-        y += lengths[j] * theta.sin();
-        pts.push((x, y));
-    }
-    let (tx, ty) = pts[n - 1];
+    let pts: Vec<(f64, f64)> = lengths
+        .iter()
+        .zip(q)
+        .map(|(&l, &qj)| {
+            theta += qj;
+            x += l * theta.cos();
+            y += l * theta.sin();
+            (x, y)
+        })
+        .collect();
+    let Some((&(tx, ty), inner)) = pts.split_last() else {
+        return Vec::new();
+    };
     let r = tx.hypot(ty);
     let (ux, uy) = if r > 1e-12 * lengths.iter().sum::<f64>() {
         (tx / r, ty / r)
     } else {
         (1.0, 0.0)
     };
-    pts[..n - 1]
-        .iter()
-        .map(|&(px, py)| ux * py - uy * px)
-        .collect()
+    inner.iter().map(|&(px, py)| ux * py - uy * px).collect()
 }
 
 /// Label of an equilibrium shape: `"straight"`, or `U`/`Z`/`ZU` with the side of the first
@@ -126,6 +132,22 @@ mod tests {
         let z = [0.2062, -0.5713, 0.6623, -0.4356];
         assert_eq!(half_waves(&mode_lateral(&l, &z)), 3);
         assert_eq!(label(3, &signs(&z)), "Z");
+    }
+
+    #[test]
+    fn degenerate_sizes_give_empty_descriptors() {
+        assert!(mode_lateral(&[], &[]).is_empty());
+        assert!(mode_lateral(&[1.0], &[0.3]).is_empty());
+        assert_eq!(mode_lateral(&[1.0, 2.0], &[0.5]), Vec::<f64>::new());
+        assert_eq!(
+            mode_lateral(&[1.0, 2.0, 1.0], &[0.5, -1.0, 0.5]),
+            vec![0.5, -0.5]
+        );
+        assert!(chord_lateral(&[], &[]).is_empty());
+        assert!(chord_lateral(&[1.0], &[0.2]).is_empty());
+        assert_eq!(equilibrium_label(&[], &[]), "straight");
+        assert_eq!(half_waves(&[]), 1);
+        assert_eq!(signs(&[]), "");
     }
 
     #[test]
