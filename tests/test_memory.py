@@ -1,0 +1,207 @@
+"""Sizes that cannot fit: every public function raises a Python exception and the process lives.
+
+Each call runs in a fresh interpreter with a timeout and an address-space limit of 4 GiB
+(``RLIMIT_AS``), so that a request that cannot be met fails at once and in the same way on
+every machine, whatever its RAM and overcommit policy, instead of swapping or waking the OOM
+killer. The child catches the exception, prints it and a marker, and exits 0; an abort
+("memory allocation failed", exit status 134 / SIGABRT) or a panic is the bug these tests
+guard against.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+LIMIT = 4 << 30
+BIG = 10**5  # links: any n x n float64 matrix needs 80 GB
+MARKER = "ALIVE"
+
+PRELUDE = f"""
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, ({LIMIT}, {LIMIT}))
+import numpy as np
+import chainstiff as cs
+BIG = {BIG}
+"""
+
+EPILOGUE = f"""
+try:
+    CALL
+except MemoryError as e:
+    print("MemoryError:", e)
+except cs.InvalidInputError as e:
+    print("InvalidInputError:", e)
+else:
+    print("no exception")
+print("{MARKER}")
+"""
+
+
+def run(call: str, timeout: float = 60.0, body: str = "") -> subprocess.CompletedProcess:
+    """Runs ``call`` (or the script ``body``) in a fresh, memory-limited interpreter."""
+    code = PRELUDE + (textwrap.dedent(body) if body else EPILOGUE.replace("CALL", call))
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def check(r: subprocess.CompletedProcess, n: int, bytes_needed: bool = True) -> str:
+    """The child lived, caught a MemoryError/InvalidInputError, and its message names n."""
+    tail = (r.stderr or "")[-600:]
+    assert r.returncode == 0 and MARKER in r.stdout, (
+        f"the process died (status {r.returncode}, 134 or -6 is an abort): {tail}")
+    first = r.stdout.splitlines()[0]
+    assert first.startswith(("MemoryError:", "InvalidInputError:")), r.stdout
+    assert str(n) in first, f"the message does not name n = {n}: {first}"
+    if bytes_needed:
+        assert "bytes" in first, f"the message does not give the bytes needed: {first}"
+    assert "PanicException" not in r.stderr
+    return first
+
+
+def _xfail(reason: str):
+    return pytest.mark.xfail(strict=True, reason=reason)
+
+
+# -- chains that cannot be built -----------------------------------------------------------
+
+@pytest.mark.parametrize("n", [10**9, 10**10, 2**62])
+def test_uniform_chain_too_large_is_memory_error(n):
+    msg = check(run(f"cs.Chain.uniform({n})"), n)
+    assert msg.startswith("MemoryError:")
+    assert f"{8 * n} bytes" in msg  # one float64 per link
+
+
+def test_library_still_usable_after_a_failed_allocation():
+    r = run("", body="""
+        try:
+            cs.Chain.uniform(10**10)
+        except MemoryError:
+            pass
+        print(cs.critical_force(cs.Chain.uniform(4)))
+        print("ALIVE")
+    """)
+    assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
+    assert abs(float(r.stdout.splitlines()[0]) - 0.92400) < 1e-4  # paper Table 3
+
+
+# -- dense paths at n = 10^5 ---------------------------------------------------------------
+
+DENSE_ABORTS = [
+    pytest.param(
+        'cs.critical_force(cs.Chain.uniform(BIG), "dense")',
+        marks=_xfail("buckling/dense.rs dense_pencil: DMatrix::from_fn(m, m) of the dense pencil "
+                     "is an unchecked allocation (80 GB at n = 1e5): the process aborts"),
+        id="critical_force-dense"),
+    pytest.param(
+        'cs.critical_force(cs.Chain.uniform(BIG), "paper")',
+        marks=_xfail("buckling/paper.rs matrices: DMatrix::from_fn(n + 1, n + 1) unchecked: abort"),
+        id="critical_force-paper"),
+    pytest.param(
+        'cs.buckling_modes(cs.Chain.uniform(BIG), method="paper")',
+        marks=_xfail("buckling/paper.rs matrices: DMatrix::from_fn(n + 1, n + 1) unchecked: abort"),
+        id="buckling_modes-paper"),
+    pytest.param(
+        'cs.buckling_modes(cs.Chain.uniform(BIG), method="dense")',
+        marks=_xfail("buckling/dense.rs dense_pencil: unchecked m x m allocation: abort"),
+        id="buckling_modes-dense"),
+    pytest.param(
+        "cs.force_deflection(cs.Chain.uniform(BIG), [0.0, 0.1])",
+        marks=_xfail("equilibrium/kkt.rs kkt_matrix_from: DMatrix::zeros(n + 2, n + 2) unchecked "
+                     "(first Newton step of the continuation): abort"),
+        id="force_deflection"),
+    pytest.param(
+        "cs.force_deflection_curves(np.ones((1, BIG)), np.ones((1, BIG)), None, [0.0, 0.1])",
+        marks=_xfail("equilibrium/kkt.rs kkt_matrix_from: unchecked (n + 2)^2 allocation: abort"),
+        id="force_deflection_curves"),
+    pytest.param(
+        "cs.tip_stiffness(cs.Chain.uniform(BIG), np.full(BIG, 1e-3), -0.1, 0.0)",
+        marks=_xfail("equilibrium/kkt.rs kkt_matrix (via kkt_stiffness/sensitivities): unchecked "
+                     "(n + 2)^2 allocation: abort"),
+        id="tip_stiffness"),
+    pytest.param(
+        "cs.equilibrium_under_force(cs.Chain.uniform(BIG), -0.1, 0.0)",
+        marks=_xfail("equilibrium/reduced.rs hessian_from: DMatrix::from_fn(n, n) unchecked "
+                     "(force.rs builds H at every Newton step and at the end): abort"),
+        id="equilibrium_under_force"),
+    pytest.param(
+        "cs.equilibrium_under_force(cs.Chain.uniform(BIG), -0.1, 0.01)",
+        marks=_xfail("equilibrium/reduced.rs hessian_from: DMatrix::from_fn(n, n) unchecked: abort"),
+        id="equilibrium_under_force-fy"),
+]
+
+
+@pytest.mark.parametrize("call", DENSE_ABORTS)
+def test_dense_paths_at_huge_n_raise_and_the_process_lives(call):
+    check(run(call), BIG)
+
+
+@pytest.mark.xfail(strict=True, raises=(AssertionError, subprocess.TimeoutExpired),
+                   reason="buckling/banded.rs analysis: count = n - 1 shapes of n values each "
+                          "(80 GB) are computed one by one and kept (Shapes::found holds two "
+                          "vectors per mode): no size check up front, so it runs for minutes "
+                          "and then aborts instead of an error naming n and the bytes")
+def test_all_modes_of_a_huge_chain_is_an_error_up_front():
+    check(run("cs.buckling_modes(cs.Chain.uniform(BIG), count=BIG - 1)", timeout=20), BIG)
+
+
+def test_paths_that_refuse_huge_n_by_design_stay_alive():
+    # the grid search serves n <= 6; the batch critical force is O(n) per row
+    r = run("cs.equilibria(cs.Chain.uniform(BIG), 0.1)")
+    assert r.returncode == 0 and MARKER in r.stdout and "n=100000" in r.stdout, r.stdout
+    r = run("", body="""
+        f = cs.critical_forces(np.ones((1, BIG)), np.ones((1, BIG)))[0]
+        print(f, cs.critical_force(cs.Chain.uniform(BIG)))
+        print("ALIVE")
+    """)
+    assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
+    batch, single = map(float, r.stdout.split()[:2])
+    # n unit links with unit joints tend to Euler's column of EI = k L = 1 and length n; the
+    # base spring k_1 = 1 is stiff against EI / n, so the column is clamped-pinned:
+    # P = x^2 EI / l^2 with x = 4.4934... the first positive root of tan x = x
+    assert batch == single and batch == pytest.approx(4.493409457909064**2 / BIG**2, rel=1e-4)
+
+
+# -- integers too large for the core -------------------------------------------------------
+
+HUGE = 2**70
+OVERFLOWS = [
+    pytest.param(f"cs.Chain.uniform({HUGE})", "n",
+                 marks=_xfail("rust/py/src/chain.rs:240 uniform(n: i64): PyO3 raises OverflowError "
+                              "for 2**70 before any check; take a Python int (or i128/u64 with "
+                              "a catch of the overflow) and raise InvalidInputError naming n"),
+                 id="uniform-n"),
+    pytest.param(f"cs.buckling_modes(cs.Chain.uniform(4), count={HUGE})", "count",
+                 marks=_xfail("rust/py/src/buckling.rs:65 count: Option<i64>: OverflowError for "
+                              "2**70; should be InvalidInputError 'count must be between 1 and "
+                              "n - 1'"),
+                 id="buckling_modes-count"),
+    pytest.param(f"cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads={HUGE})", "threads",
+                 marks=_xfail("rust/py/src/buckling.rs:115 threads: Option<i64> (the Python "
+                              "wrapper passes int(threads) through): OverflowError for 2**70"),
+                 id="critical_forces-threads"),
+    pytest.param(f"cs.equilibria(cs.Chain.uniform(3), 0.1, grid={HUGE})", "grid",
+                 marks=_xfail("rust/py/src/equilibrium.rs:181 grid: Option<i64> (python "
+                              "_equilibrium._grid passes int(grid)): OverflowError for 2**70"),
+                 id="equilibria-grid"),
+    pytest.param(f"cs.force_deflection(cs.Chain.uniform(3), [0.0, 0.1], 'global', grid={HUGE})",
+                 "grid",
+                 marks=_xfail("rust/py/src/equilibrium.rs:181 grid: Option<i64>: OverflowError"),
+                 id="force_deflection-grid"),
+    pytest.param(f"cs.force_deflection_curves(np.ones((1, 3)), np.ones((1, 3)), None, [0.0, 0.1], "
+                 f"'global', grid={HUGE})", "grid",
+                 marks=_xfail("rust/py/src/equilibrium.rs:181 grid: Option<i64>: OverflowError"),
+                 id="force_deflection_curves-grid"),
+]
+
+
+@pytest.mark.parametrize(("call", "name"), OVERFLOWS)
+def test_integers_too_large_for_the_core_are_invalid_input(call, name):
+    r = run(call)
+    assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
+    first = r.stdout.splitlines()[0]
+    assert first.startswith("InvalidInputError:") and name in first, first
