@@ -29,7 +29,9 @@ from hypothesis import strategies as st
 DOCUMENTED = (cs.InvalidInputError, cs.UnreachableError, cs.ConvergenceError, TypeError,
               MemoryError)
 
-FUZZ = settings(max_examples=120, deadline=None, derandomize=True,
+#: CHAINSTIFF_FUZZ_SCALE=10 runs ten times as many (random, not derandomized) examples
+SCALE = int(os.environ.get("CHAINSTIFF_FUZZ_SCALE", "1"))
+FUZZ = settings(max_examples=120 * SCALE, deadline=None, derandomize=SCALE == 1,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
@@ -188,7 +190,7 @@ options = st.fixed_dictionaries({}, optional={
 })
 
 
-@settings(FUZZ, max_examples=80)
+@settings(FUZZ, max_examples=80 * SCALE)
 @given(st.one_of(chains(4), junk), sweeps, follows, options)
 def test_force_deflection(chain, dxs, follow, opts):
     if isinstance(chain, cs.Chain) and isinstance(dxs, list):
@@ -199,7 +201,7 @@ def test_force_deflection(chain, dxs, follow, opts):
         assert np.all(np.isfinite(c.axial_load)) and np.all(np.isfinite(c.angles))
 
 
-@settings(FUZZ, max_examples=60)
+@settings(FUZZ, max_examples=60 * SCALE)
 @given(st.one_of(st.integers(0, 3).map(lambda b: np.ones((b, 3))), arrays()),
        st.one_of(st.integers(0, 3).map(lambda b: np.ones((b, 3))), arrays()),
        st.one_of(st.none(), st.integers(0, 3).map(lambda b: np.full((b, 3), 0.2)), arrays()),
@@ -224,16 +226,21 @@ def _overflow_xfail(where: str):
                                     "is out of range (should be InvalidInputError)")
 
 
-@pytest.mark.parametrize("v", HUGE)
-@pytest.mark.parametrize("call", [
-    pytest.param(lambda v: cs.Chain.uniform(v), id="uniform-n",
-                 marks=_overflow_xfail("rust/py/src/chain.rs:240 uniform(n: i64)")),
-    pytest.param(lambda v: cs.buckling_modes(cs.Chain.uniform(3), count=v), id="count",
-                 marks=_overflow_xfail("rust/py/src/buckling.rs:65 count: Option<i64>")),
-    pytest.param(lambda v: cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads=v),
-                 id="threads", marks=_overflow_xfail("rust/py/src/buckling.rs:115 threads")),
-    pytest.param(lambda v: cs.equilibria(cs.Chain.uniform(3), 0.1, grid=v), id="grid",
-                 marks=_overflow_xfail("rust/py/src/equilibrium.rs:181 grid: Option<i64>")),
+_HUGE_CALLS = [
+    ("uniform-n", lambda v: cs.Chain.uniform(v), HUGE, "rust/py/src/chain.rs:240 uniform(n: i64)"),
+    ("count", lambda v: cs.buckling_modes(cs.Chain.uniform(3), count=v), HUGE,
+     "rust/py/src/buckling.rs:65 count: Option<i64>"),
+    # negative thread counts are refused in Python (_buckling.critical_forces) already
+    ("threads", lambda v: cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads=v),
+     HUGE[:2], "rust/py/src/buckling.rs:115 threads: Option<i64>"),
+    ("grid", lambda v: cs.equilibria(cs.Chain.uniform(3), 0.1, grid=v), HUGE,
+     "rust/py/src/equilibrium.rs:181 grid: Option<i64>"),
+]
+
+
+@pytest.mark.parametrize(("call", "v"), [
+    pytest.param(call, v, id=f"{name}-{v}", marks=_overflow_xfail(where))
+    for name, call, values, where in _HUGE_CALLS for v in values
 ])
 def test_huge_integers_are_invalid_input(call, v):
     with pytest.raises(cs.InvalidInputError):
@@ -316,7 +323,7 @@ def cli_args(draw):
     return argv
 
 
-@settings(FUZZ, max_examples=150)
+@settings(FUZZ, max_examples=150 * SCALE)
 @given(cli_args())
 def test_cli_commands(argv):
     check_cli(argv)
@@ -337,7 +344,7 @@ def design_files(draw):
     return "\n".join([header, *rows]) + draw(st.sampled_from(["", "\n", "\r\n"]))
 
 
-@settings(FUZZ, max_examples=100)
+@settings(FUZZ, max_examples=100 * SCALE)
 @given(design_files(), st.sampled_from([[], ["--method", "paper"], ["--method", "banded"]]))
 def test_cli_sweep(text, extra):
     fd, path = tempfile.mkstemp(suffix=".csv")

@@ -14,7 +14,6 @@ import subprocess
 import sys
 import textwrap
 
-import numpy as np
 import pytest
 
 LIMIT = 4 << 30
@@ -24,7 +23,6 @@ MARKER = "ALIVE"
 PRELUDE = f"""
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, ({LIMIT}, {LIMIT}))
-import numpy as np
 import chainstiff as cs
 BIG = {BIG}
 """
@@ -205,3 +203,29 @@ def test_integers_too_large_for_the_core_are_invalid_input(call, name):
     assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
     first = r.stdout.splitlines()[0]
     assert first.startswith("InvalidInputError:") and name in first, first
+
+
+@pytest.mark.xfail(strict=True, raises=(AssertionError, subprocess.TimeoutExpired),
+                   reason="buckling/batch.rs with_threads: threads=2**40 (fits i64) asks rayon for "
+                          "2**40 threads; the pool build spawns threads until the process gives "
+                          "out (>60 s) instead of refusing a count beyond a documented maximum")
+def test_absurd_thread_count_is_refused_at_once():
+    r = run("cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads=2**40)", timeout=20)
+    assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
+    assert r.stdout.startswith("InvalidInputError:") and "threads" in r.stdout, r.stdout
+
+
+@pytest.mark.xfail(strict=True, reason="cli.py cmd_curve: np.linspace(.., --points 10**10) raises "
+                                       "numpy's MemoryError, which main() does not catch: a "
+                                       "traceback and exit status 1 instead of a one-line error")
+def test_cli_curve_with_too_many_points_is_a_one_line_error():
+    r = run("", body="""
+        from chainstiff.cli import main
+        code = main(["curve", "--lengths", "1,1", "--stiffness", "1", "--dx-max", "0.1",
+                     "--points", "10000000000"])
+        print("EXIT", code)
+        print("ALIVE")
+    """)
+    assert r.returncode == 0 and "EXIT 2" in r.stdout and MARKER in r.stdout, r.stderr[-600:]
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr and "10000000000" in lines[0], r.stderr

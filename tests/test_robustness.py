@@ -82,3 +82,47 @@ def test_wrong_types_are_clear_errors():
         cs.critical_force(cs.Chain.uniform(3), method="fastest")
     with pytest.raises(TypeError, match="method"):
         cs.critical_force(cs.Chain.uniform(3), method=3)  # type: ignore[arg-type]
+
+
+def test_uniform_chain_of_impossible_size_is_a_memory_error_naming_n_and_bytes():
+    # 2**62 links overflow the byte count; 2**58 links (2 EiB) exceed any address space
+    for n in (2**62, 2**58):
+        with pytest.raises(MemoryError, match=rf"chain of {n} links needs .*\({8 * n} bytes\)"):
+            cs.Chain.uniform(n)
+    with pytest.raises(cs.InvalidInputError, match="n must be >= 2"):
+        cs.Chain.uniform(1)
+    assert cs.critical_force(cs.Chain.uniform(2, 2.0, 3.0, passive_base=True)) == pytest.approx(3.0)
+
+
+def _documented_or_fail(f, *args):
+    try:
+        return f(*args)
+    except ALLOWED:
+        return None
+    except BaseException as e:  # noqa: B036 - PanicException derives from BaseException
+        pytest.fail(f"{type(e).__name__}: {e}")
+
+
+@pytest.mark.xfail(strict=True, reason="equilibrium/descent.rs:355 project: try_svd on a Jacobian "
+                                       "holding NaN panics inside nalgebra ('Singular value was "
+                                       "NaN'): PanicException for links of length ~1e78 (inside "
+                                       "the documented range 1e-100..1e100)")
+def test_curve_of_long_links_does_not_panic():
+    L = 9.905038096658763e77
+    _documented_or_fail(cs.force_deflection, cs.Chain([L] * 3, [1.0] * 3), [0.0918 * L])
+    _documented_or_fail(cs.force_deflection, cs.Chain([1, 1, 1.48e91, 1], [1] * 4), [0.0, 0.01])
+
+
+@pytest.mark.xfail(strict=True, reason="equilibrium/curve.rs:222 step_to stops substepping when "
+                                       "|dx - dx_reached| <= 1e-15 in absolute length units: for "
+                                       "a chain of total length 3e-20 every point is the unloaded "
+                                       "state (dx = 0, load 0) with no error")
+def test_curve_reaches_each_deflection_at_any_length_scale():
+    for s in (1e-20, 1.0):
+        c = cs.Chain([s] * 3, [1.0] * 3, [0.3, -0.6, 0.3])
+        dxs = np.array([0.0, 0.1, 0.2, 0.3]) * s
+        curve = cs.force_deflection(c, dxs)
+        np.testing.assert_allclose(curve.dx, dxs, rtol=0, atol=1e-9 * 3 * s)
+        # the same shape at every scale: angles depend on dx / L only, loads scale as k / L
+        ref = cs.force_deflection(cs.Chain([1.0] * 3, [1.0] * 3, [0.3, -0.6, 0.3]), dxs / s)
+        np.testing.assert_allclose(curve.angles, ref.angles, atol=1e-8)
