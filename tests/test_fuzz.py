@@ -118,6 +118,8 @@ def test_chain_constructor(L, k, q0):
 @given(st.one_of(st.integers(-3, 10**4), st.sampled_from([2**45, 2**62, 2**63 - 1]), junk),
        floats, floats, st.one_of(st.booleans(), junk))
 def test_chain_uniform(n, length, stiffness, passive):
+    if isinstance(n, int) and 10**4 < n < 2**45:
+        n = 2**45  # in between, the arrays may fit one by one: test_memory.py, in a subprocess
     c = outcome(cs.Chain.uniform, n, length, stiffness, passive)
     if c is not None:
         assert c.n == n and c.is_straight
@@ -245,6 +247,21 @@ _HUGE_CALLS = [
 def test_huge_integers_are_invalid_input(call, v):
     with pytest.raises(cs.InvalidInputError):
         call(v)
+
+
+@pytest.mark.xfail(strict=True, raises=OverflowError,
+                   reason="python/chainstiff/_equilibrium.py:58 _float catches TypeError and "
+                          "ValueError only: float(2**1024) raises OverflowError, which escapes "
+                          "from every float argument (dx, dy, fx, fy, span, quasi_*)")
+@pytest.mark.parametrize("call", [
+    lambda: cs.equilibria(cs.Chain.uniform(3), 2**1024),
+    lambda: cs.equilibrium_under_force(cs.Chain.uniform(3), -(2**1024), 0.0),
+    lambda: cs.tip_stiffness(cs.Chain.uniform(3), [0.1, -0.2, 0.1], 2**1024, 0.0),
+    lambda: cs.force_deflection(cs.Chain.uniform(3), [0.0, 0.1], dy=2**1024),
+], ids=["equilibria-dx", "under_force-fx", "tip_stiffness-fx", "force_deflection-dy"])
+def test_integers_beyond_float_range_are_invalid_input(call):
+    with pytest.raises(cs.InvalidInputError):
+        call()
 
 
 # -- the command line ----------------------------------------------------------------------

@@ -23,6 +23,7 @@ MARKER = "ALIVE"
 PRELUDE = f"""
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, ({LIMIT}, {LIMIT}))
+import numpy as np
 import chainstiff as cs
 BIG = {BIG}
 """
@@ -67,11 +68,11 @@ def _xfail(reason: str):
 
 # -- chains that cannot be built -----------------------------------------------------------
 
-@pytest.mark.parametrize("n", [10**9, 10**10, 2**62])
+@pytest.mark.parametrize("n", [10**9, 2**31, 10**10, 2**62])
 def test_uniform_chain_too_large_is_memory_error(n):
     msg = check(run(f"cs.Chain.uniform({n})"), n)
     assert msg.startswith("MemoryError:")
-    assert f"{8 * n} bytes" in msg  # one float64 per link
+    assert f"{24 * n} bytes" in msg  # lengths, stiffnesses and angles: 3 float64 per link
 
 
 def test_library_still_usable_after_a_failed_allocation():

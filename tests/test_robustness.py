@@ -87,7 +87,7 @@ def test_wrong_types_are_clear_errors():
 def test_uniform_chain_of_impossible_size_is_a_memory_error_naming_n_and_bytes():
     # 2**62 links overflow the byte count; 2**58 links (2 EiB) exceed any address space
     for n in (2**62, 2**58):
-        with pytest.raises(MemoryError, match=rf"chain of {n} links needs .*\({8 * n} bytes\)"):
+        with pytest.raises(MemoryError, match=rf"chain of {n} links needs .*\({24 * n} bytes\)"):
             cs.Chain.uniform(n)
     with pytest.raises(cs.InvalidInputError, match="n must be >= 2"):
         cs.Chain.uniform(1)

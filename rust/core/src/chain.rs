@@ -1,6 +1,6 @@
 //! The planar serial chain: link lengths, joint stiffnesses and the unloaded shape (DESIGN §1).
 
-use crate::alloc::try_filled;
+use crate::alloc::{try_filled, try_with_capacity};
 use crate::error::{Error, Result};
 
 /// A validated planar chain of `n >= 2` rigid links joined by elastic revolute joints.
@@ -146,7 +146,7 @@ impl Chain {
     ///
     /// Errors: [`Error::InvalidInput`] for `n < 2` or a bad `length`/`stiffness`;
     /// [`Error::OutOfMemory`] (naming `n` and the bytes) when the three arrays of `n` values
-    /// cannot be allocated (e.g. `n = 10^10` needs 3 x 80 GB), never an abort.
+    /// cannot be allocated (e.g. `n = 10^10` needs 240 GB), never an abort.
     pub fn uniform(n: usize, length: f64, stiffness: f64, passive_base: bool) -> Result<Self> {
         if n < 2 {
             return Err(Error::invalid("n", None, format!("must be >= 2, got {n}")));
@@ -164,6 +164,20 @@ impl Chain {
                 None,
                 format!("must be finite and > 0, got {stiffness}"),
             ));
+        }
+        // One reservation of the total first (then released): under Linux's default overcommit
+        // heuristic a single request larger than RAM + swap fails at once, whereas three
+        // requests that each fit would all succeed and the process be killed while filling.
+        const WHAT: &str = "a uniform chain (lengths, stiffnesses, angles)";
+        match n.checked_mul(3) {
+            Some(total) => drop(try_with_capacity::<f64>(WHAT, n, total)?),
+            None => {
+                return Err(Error::OutOfMemory {
+                    what: WHAT,
+                    n,
+                    bytes: 24 * n as u128,
+                })
+            }
         }
         let l = try_filled("the link lengths", n, n, length)?;
         let mut k = try_filled("the joint stiffnesses", n, n, stiffness)?;
@@ -283,7 +297,7 @@ mod tests {
             match Chain::uniform(n, 1.0, 1.0, false) {
                 Err(Error::OutOfMemory { n: got, bytes, .. }) => {
                     assert_eq!(got, n);
-                    assert_eq!(bytes, n as u128 * 8);
+                    assert_eq!(bytes, n as u128 * 24);
                 }
                 other => panic!("n = {n}: {other:?}"),
             }
@@ -292,7 +306,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("288230376151711744 links") && e.contains("2305843009213693952 bytes"),
+            e.contains("288230376151711744 links") && e.contains("6917529027641081856 bytes"),
             "{e}"
         );
     }
