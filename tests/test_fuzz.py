@@ -229,14 +229,14 @@ def _overflow_xfail(where: str):
 
 
 _HUGE_CALLS = [
-    ("uniform-n", lambda v: cs.Chain.uniform(v), HUGE, "rust/py/src/chain.rs:240 uniform(n: i64)"),
+    ("uniform-n", lambda v: cs.Chain.uniform(v), HUGE, "rust/py/src/chain.rs:97 uniform(n: i64)"),
     ("count", lambda v: cs.buckling_modes(cs.Chain.uniform(3), count=v), HUGE,
      "rust/py/src/buckling.rs:65 count: Option<i64>"),
     # negative thread counts are refused in Python (_buckling.critical_forces) already
     ("threads", lambda v: cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads=v),
      HUGE[:2], "rust/py/src/buckling.rs:115 threads: Option<i64>"),
     ("grid", lambda v: cs.equilibria(cs.Chain.uniform(3), 0.1, grid=v), HUGE,
-     "rust/py/src/equilibrium.rs:181 grid: Option<i64>"),
+     "rust/py/src/equilibrium.rs:20 grid: Option<i64>"),
 ]
 
 

@@ -170,7 +170,7 @@ def test_paths_that_refuse_huge_n_by_design_stay_alive():
 HUGE = 2**70
 OVERFLOWS = [
     pytest.param(f"cs.Chain.uniform({HUGE})", "n",
-                 marks=_xfail("rust/py/src/chain.rs:240 uniform(n: i64): PyO3 raises OverflowError "
+                 marks=_xfail("rust/py/src/chain.rs:97 uniform(n: i64): PyO3 raises OverflowError "
                               "for 2**70 before any check; take a Python int (or i128/u64 with "
                               "a catch of the overflow) and raise InvalidInputError naming n"),
                  id="uniform-n"),
@@ -184,16 +184,16 @@ OVERFLOWS = [
                               "wrapper passes int(threads) through): OverflowError for 2**70"),
                  id="critical_forces-threads"),
     pytest.param(f"cs.equilibria(cs.Chain.uniform(3), 0.1, grid={HUGE})", "grid",
-                 marks=_xfail("rust/py/src/equilibrium.rs:181 grid: Option<i64> (python "
+                 marks=_xfail("rust/py/src/equilibrium.rs:20 grid: Option<i64> (python "
                               "_equilibrium._grid passes int(grid)): OverflowError for 2**70"),
                  id="equilibria-grid"),
     pytest.param(f"cs.force_deflection(cs.Chain.uniform(3), [0.0, 0.1], 'global', grid={HUGE})",
                  "grid",
-                 marks=_xfail("rust/py/src/equilibrium.rs:181 grid: Option<i64>: OverflowError"),
+                 marks=_xfail("rust/py/src/equilibrium.rs:20 grid: Option<i64>: OverflowError"),
                  id="force_deflection-grid"),
     pytest.param(f"cs.force_deflection_curves(np.ones((1, 3)), np.ones((1, 3)), None, [0.0, 0.1], "
                  f"'global', grid={HUGE})", "grid",
-                 marks=_xfail("rust/py/src/equilibrium.rs:181 grid: Option<i64>: OverflowError"),
+                 marks=_xfail("rust/py/src/equilibrium.rs:20 grid: Option<i64>: OverflowError"),
                  id="force_deflection_curves-grid"),
 ]
 

@@ -103,7 +103,7 @@ def _documented_or_fail(f, *args):
         pytest.fail(f"{type(e).__name__}: {e}")
 
 
-@pytest.mark.xfail(strict=True, reason="equilibrium/descent.rs:355 project: try_svd on a Jacobian "
+@pytest.mark.xfail(strict=True, reason="equilibrium/descent.rs:25 project: try_svd on a Jacobian "
                                        "holding NaN panics inside nalgebra ('Singular value was "
                                        "NaN'): PanicException for links of length ~1e78 (inside "
                                        "the documented range 1e-100..1e100)")

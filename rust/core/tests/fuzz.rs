@@ -592,7 +592,7 @@ fn force_deflection_reaches_each_requested_deflection_at_any_scale() {
 
 /// A chain of long links (admissible: within 1e-100 .. 1e100) gives a curve or an error.
 #[test]
-#[ignore = "equilibrium/descent.rs:355 project: `j.try_svd(..)` on a Jacobian holding NaN \
+#[ignore = "equilibrium/descent.rs:25 project: `j.try_svd(..)` on a Jacobian holding NaN \
             (the straight chain L = [1e78; 3], k = [1; 3], dx = [9.1e76] overflows on its way \
             there) panics inside nalgebra (`Singular value was NaN`: SVD sorts with \
             partial_cmp().expect); Python gets PanicException"]
