@@ -763,10 +763,9 @@ pub fn force_deflection(
     dy: f64,
     opts: &CurveOptions,
 ) -> Result<Curve> {
-    match follow {
-        Follow::Stable => super::follow_long::force_deflection_stable(chain, dx_values, dy, opts),
-        Follow::Global => force_deflection_dense(chain, dx_values, follow, dy, opts),
-    }
+    // The O(n) stable follow (`follow_long`) does not locate knees and limit points between
+    // samples yet, so every curve takes the dense path, which does.
+    force_deflection_dense(chain, dx_values, follow, dy, opts)
 }
 
 /// The same curve with the dense kernels (O(n^3) per step; kept as the check of the O(n) path).

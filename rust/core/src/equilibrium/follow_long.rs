@@ -10,7 +10,7 @@ use nalgebra::Vector2;
 
 use super::bordered as bd;
 use super::curve::{check_opts, check_sweep, Curve, CurveOptions, CurvePoint, Follow};
-use super::events::{jump_kind, quasi_buckling, Event, EventKind};
+use super::events::{jump_kind, Event, EventKind};
 use super::grid::{resolve_grid, solve_equilibria, GridOptions};
 use super::straight::lowest_mode;
 use super::{target, Kind};
@@ -116,7 +116,7 @@ impl Stable<'_> {
         }
         if results.is_empty() && c.n() <= 6 {
             if let Ok(grid) = resolve_grid(c, &GridOptions::default()) {
-                for (q, f) in solve_equilibria(c, tgt, grid.as_ref()) {
+                for (q, f) in solve_equilibria(c, tgt, grid.as_ref())? {
                     if bd::is_min(c, &q, f)? {
                         results.push((q, f));
                     }
@@ -316,24 +316,9 @@ pub fn force_deflection_stable(
             stiffness,
         });
     }
+    // Knees and limit points are not located on this path yet (see `curve::force_deflection`,
+    // which therefore still uses the dense path for stable curves).
     let mut events = s.events;
-    let breaks: Vec<usize> = events.iter().map(|e| e.index).collect();
-    let stiff: Vec<f64> = points.iter().map(|p| p.stiffness).collect();
-    let stable: Vec<bool> = points.iter().map(|p| p.stable).collect();
-    let angles: Vec<Vec<f64>> = points.iter().map(|p| p.q.clone()).collect();
-    let labels: Vec<String> = points.iter().map(|p| p.label.clone()).collect();
-    let axial: Vec<f64> = points.iter().map(|p| -p.f.x).collect();
-    events.extend(quasi_buckling(
-        dx_values,
-        &stiff,
-        &stable,
-        &angles,
-        &labels,
-        &axial,
-        opts.quasi_window * chain.total_length(),
-        opts.quasi_ratio,
-        &breaks,
-    ));
     events.sort_by(|a, b| a.index.cmp(&b.index).then(a.dx.total_cmp(&b.dx)));
     Ok(Curve {
         points,
