@@ -8,7 +8,7 @@
 //! grid search); huge sizes appear only where the call must fail before doing any work.
 
 use chainstiff_core::buckling::{
-    self, banded, batch, critical_forces, dense, paper, pencil, Method, OnInvalid,
+    self, banded, critical_forces, dense, paper, pencil, Method, OnInvalid,
 };
 use chainstiff_core::equilibrium::{
     equilibria, equilibrium_under_force, events, force_deflection, force_deflection_curves, kkt,
@@ -311,7 +311,6 @@ proptest! {
         rows in prop::collection::vec(chain_input(2, 6), 0..5),
         n_extra in prop_oneof![Just(None), (0usize..9).prop_map(Some), (1usize << 45..=usize::MAX).prop_map(Some)],
         on_invalid in prop::sample::select(vec![OnInvalid::Raise, OnInvalid::Nan]),
-        threads in prop_oneof![Just(None), (0usize..4).prop_map(Some)],
         first_row in 0usize..1000,
     ) {
         // rows of a common width n (truncated or padded with 1.0), or a deliberately
@@ -329,19 +328,13 @@ proptest! {
             None => (width, rows.len()),
         };
         let mut out = vec![0.0; nrows];
-        let r = batch::with_threads(threads, || {
-            critical_forces(&ls, &ks, n, &mut out, on_invalid, first_row)
-        });
-        match r {
+        // (thread pools are the binding's: the batch runs on rayon's current pool)
+        match critical_forces(&ls, &ks, n, &mut out, on_invalid, first_row) {
             Err(e) => {
-                typed(&e);
-                prop_assert_eq!(threads, Some(0));
-            }
-            Ok(Err(e)) => {
                 typed(&e.error);
                 prop_assert!(!e.to_string().is_empty());
             }
-            Ok(Ok(())) => {
+            Ok(()) => {
                 for (i, v) in out.iter().enumerate() {
                     // NaN only for an invalid row under on_invalid = "nan"
                     if v.is_nan() {
