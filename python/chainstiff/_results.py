@@ -77,6 +77,37 @@ def _freeze_curve_arrays(obj: "Curve | Curves") -> None:
     object.__setattr__(obj, "stable", _frozen(obj.stable, dtype=bool))
 
 
+def _g(v: float, digits: int = 4) -> str:
+    """A float with ``digits`` significant digits; ``-0`` prints as ``0``."""
+    return f"{v + 0.0:.{digits}g}"
+
+
+def _html_table(caption: str, header: Tuple[str, ...], rows: "list[Tuple[Any, ...]]") -> str:
+    """A small HTML table for Jupyter's rich display (escaped text cells)."""
+    import html
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
+    )
+    return (
+        f"<table><caption style='text-align:left'><b>{html.escape(caption)}</b></caption>"
+        f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    )
+
+
+def _events_rows(events: "Tuple[Event, ...]", chain: Optional[int] = None) -> "list[Tuple[Any, ...]]":
+    rows = []
+    for e in events:
+        row: Tuple[Any, ...] = (e.kind, _g(e.dx, 6), _g(e.axial_load, 6), _g(e.stiffness_before),
+                                _g(e.stiffness_after), f"{e.label_before} → {e.label_after}".strip(" →"))
+        rows.append(row if chain is None else (chain, *row))
+    return rows
+
+
+_EVENT_HEADER = ("kind", "dx", "axial load", "stiffness before", "stiffness after", "shape")
+
+
 def _fmt(a: np.ndarray, digits: int = 4) -> str:
     # No suppress_small: tiny entries (lengths of 1e-7) print in scientific notation, not as 0.
     return np.array2string(np.asarray(a), precision=digits, separator=", ")
@@ -84,7 +115,7 @@ def _fmt(a: np.ndarray, digits: int = 4) -> str:
 
 @dataclass(frozen=True, repr=False, eq=False)
 class Mode(_Value):
-    """One buckling mode of a straight chain (DESIGN §2).
+    """One buckling mode of a straight chain .
 
     Attributes
     ----------
@@ -153,6 +184,18 @@ class BucklingAnalysis(_Value):
     def __len__(self) -> int:
         return len(self.modes)
 
+    def _repr_html_(self) -> str:
+        rows: "list[Tuple[Any, ...]]" = [
+            (i + 1, _g(m.load, 10), m.label, m.signs, m.half_waves, "stable" if m.stable else "unstable")
+            for i, m in enumerate(self.modes[:50])
+        ]
+        if len(self.modes) > 50:
+            rows.append(("…", f"{len(self.modes) - 50} more", "", "", "", ""))
+        return _html_table(
+            f"BucklingAnalysis: critical force {_g(self.critical_force, 10)} (method {self.method!r}, "
+            f"{len(self.modes)} modes)",
+            ("mode", "load", "label", "signs", "half-waves", "stability"), rows)
+
     def __repr__(self) -> str:
         lines = [
             f"BucklingAnalysis(critical_force={self.critical_force:.6g}, method={self.method!r}, "
@@ -170,7 +213,7 @@ class BucklingAnalysis(_Value):
 
 @dataclass(frozen=True, repr=False, eq=False)
 class Equilibrium(_Value):
-    """An equilibrium of a loaded chain (DESIGN §3).
+    """An equilibrium of a loaded chain .
 
     Attributes
     ----------
@@ -222,9 +265,10 @@ class Equilibrium(_Value):
 
 @dataclass(frozen=True, repr=False, eq=False)
 class Event(_Value):
-    """An event on a force-deflection curve (DESIGN §4).
+    """An event on a force-deflection curve .
 
-    ``kind`` is ``"bifurcation"``, ``"buckling"``, ``"snap"`` or ``"quasi-buckling"``;
+    ``kind`` is ``"bifurcation"``, ``"buckling"``, ``"snap"``, ``"quasi-buckling"`` or
+    ``"limit-point"`` (see the theory page for each criterion);
     ``index`` is the curve point at which the event is recorded (the first point after it).
     """
 
@@ -276,14 +320,23 @@ class Curve(_Value):
     def __len__(self) -> int:
         return int(self.dx.shape[0])
 
+    def _repr_html_(self) -> str:
+        m = len(self)
+        if m == 0:
+            return _html_table(f"Curve (follow {self.follow!r}): no points", _EVENT_HEADER, [])
+        caption = (f"Curve (follow {self.follow!r}): {m} points, dx {_g(self.dx[0])} to {_g(self.dx[-1])}, "
+                   f"axial load {_g(np.nanmin(self.axial_load))} to {_g(np.nanmax(self.axial_load))}, "
+                   f"{len(self.events)} events")
+        return _html_table(caption, _EVENT_HEADER, _events_rows(self.events))
+
     def __repr__(self) -> str:
         m = len(self)
         if m == 0:
             return f"Curve(follow={self.follow!r}, 0 points)"
-        ev = ", ".join(f"{e.kind}@{e.dx:.4g}" for e in self.events) or "none"
+        ev = ", ".join(f"{e.kind}@{_g(e.dx)}" for e in self.events) or "none"
         return (
-            f"Curve(follow={self.follow!r}, {m} points, dx {self.dx[0]:.4g}..{self.dx[-1]:.4g}, "
-            f"axial_load {np.nanmin(self.axial_load):.4g}..{np.nanmax(self.axial_load):.4g}, "
+            f"Curve(follow={self.follow!r}, {m} points, dx {_g(self.dx[0])} to {_g(self.dx[-1])}, "
+            f"axial_load {_g(np.nanmin(self.axial_load))} to {_g(np.nanmax(self.axial_load))}, "
             f"events: {ev})"
         )
 
@@ -348,7 +401,24 @@ class Curves(_Value):
     def __iter__(self) -> Iterator[Curve]:
         return (self[b] for b in range(len(self)))
 
+    def _event_counts(self) -> str:
+        counts: "dict[str, int]" = {}
+        for ev in self.events:
+            for e in ev:
+                counts[e.kind] = counts.get(e.kind, 0) + 1
+        return ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "no events"
+
+    def _repr_html_(self) -> str:
+        m = self.fx.shape[1] if self.fx.ndim == 2 else 0
+        rows = [r for b, ev in enumerate(self.events[:200]) for r in _events_rows(ev, b)]
+        caption = (f"Curves (follow {self.follow!r}): {len(self)} chains x {m} points; "
+                   f"events: {self._event_counts()}")
+        return _html_table(caption, ("chain", *_EVENT_HEADER), rows[:500])
+
     def __repr__(self) -> str:
         m = self.fx.shape[1] if self.fx.ndim == 2 else 0
-        n_ev = sum(len(e) for e in self.events)
-        return f"Curves(follow={self.follow!r}, {len(self)} chains x {m} points, {n_ev} events)"
+        finite = bool(np.isfinite(self.axial_load).any())
+        lo = _g(float(np.nanmin(self.axial_load))) if finite else "-"
+        hi = _g(float(np.nanmax(self.axial_load))) if finite else "-"
+        return (f"Curves(follow={self.follow!r}, {len(self)} chains x {m} points, axial_load {lo} to {hi}, "
+                f"events: {self._event_counts()})")
