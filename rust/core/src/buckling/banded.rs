@@ -28,7 +28,7 @@
 //! wanted number of loads lies below. After [`MAX_ITER`] sweeps for one load the answer is
 //! [`Error::NoConvergence`], never a number.
 //!
-//! Why this and not the colleague's shift-invert iteration on the assembled pentadiagonal
+//! Why this and not shift-invert iteration on the assembled pentadiagonal
 //! `P - sigma T`: that factorisation loses `eps * cond` (cond ~ `n^2 .. n^4`, worse with
 //! spread data), both in the shift and in the Sturm count; the bidiagonal form loses nothing
 //! but a few ulps per entry. Why Laguerre rather than bisection (~55 sweeps) or unshifted
