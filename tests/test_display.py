@@ -49,3 +49,17 @@ def test_plain_reprs_use_significant_digits():
     assert "1e-07" in repr(c) and "2e-07" in repr(c)
     m = cs.buckling_modes(cs.Chain([1e-7, 1e-7], [0, 1]))
     assert re.search(r"load=2e\+07", repr(m))  # 2k/L
+
+
+def test_every_chain_function_takes_a_pair_and_names_bad_arguments():
+    import pytest
+
+    pair = ([1.0] * 4, [1.0] * 4)
+    assert cs.critical_force(pair) == cs.critical_force(cs.Chain(*pair))
+    assert cs.buckling_modes(pair) == cs.buckling_modes(cs.Chain(*pair))
+    with pytest.raises(cs.InvalidInputError, match="chain must be a chainstiff.Chain or a tuple"):
+        cs.buckling_modes(np.ones(4), np.ones(4))
+    with pytest.raises(cs.InvalidInputError, match=r"method must be one of .*got ndarray \(arrays go into"):
+        cs.buckling_modes(cs.Chain.uniform(4), np.ones(4))
+    with pytest.raises(cs.InvalidInputError, match="method must be one of 'auto', .*, got str 'qr'"):
+        cs.critical_force(pair, "qr")

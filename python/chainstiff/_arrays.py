@@ -16,7 +16,36 @@ import numpy as np
 
 from ._core import InvalidInputError
 
-__all__ = ["Rows", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
+__all__ = [
+    "Rows", "as_chain", "check_option", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
+
+
+def as_chain(chain: Any) -> Any:
+    """A :class:`~chainstiff.Chain` from a Chain or a ``(lengths, stiffness[, initial_angles])``
+    tuple: the one calling convention of every function that takes a chain."""
+    from ._core import Chain
+
+    if isinstance(chain, Chain):
+        return chain
+    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3):
+        return Chain(*chain)
+    raise InvalidInputError(
+        "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "
+        f"got {type(chain).__name__}"
+    )
+
+
+def check_option(value: Any, name: str, choices: Tuple[str, ...]) -> str:
+    """``value`` if it is one of ``choices``, else an InvalidInputError naming ``name``."""
+    if not isinstance(value, str) or value not in choices:
+        hint = ""
+        if not isinstance(value, str) and np.ndim(value) > 0:
+            hint = " (arrays go into the chain: pass a Chain or a (lengths, stiffness) tuple first)"
+        raise InvalidInputError(
+            f"{name} must be one of {', '.join(repr(c) for c in choices)}, got {type(value).__name__}"
+            f"{'' if not isinstance(value, str) else ' ' + repr(value)}{hint}"
+        )
+    return value
 
 
 def is_pandas(obj: Any) -> bool:

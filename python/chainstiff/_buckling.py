@@ -7,7 +7,7 @@ only build the result objects and drive the batch in chunks.
 from __future__ import annotations
 
 import warnings
-from typing import Any, Optional, Sequence
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -60,12 +60,15 @@ def _check_loads(chain: Chain, method: str, got: Sequence[float], ref: Sequence[
             stacklevel=3,
         )
 
+#: The buckling solvers (``method=``).
+METHODS = ("auto", "paper", "dense", "banded")
+
 #: Rows per call into the core in :func:`critical_forces` (bounds memory, lets a progress
 #: bar advance between chunks).
 CHUNK_ROWS = 1 << 16
 
 
-def critical_force(chain: Chain, method: str = "auto", gradient: bool = False) -> Any:
+def critical_force(chain: Chain | Tuple[Any, ...], method: str = "auto", gradient: bool = False) -> Any:
     """Critical (lowest) buckling load of a straight chain.
 
     The tip is guided along the chain's axis and loaded in compression; the result is the
@@ -73,8 +76,9 @@ def critical_force(chain: Chain, method: str = "auto", gradient: bool = False) -
 
     Parameters
     ----------
-    chain : Chain
-        The chain; its ``initial_angles`` are ignored (buckling of the straight chain).
+    chain : Chain or tuple
+        The chain, or ``(lengths, stiffness[, initial_angles])``; its ``initial_angles`` are
+        ignored (buckling of the straight chain).
     method : {"auto", "paper", "dense", "banded"}
         ``"paper"``: the paper's Algorithm 1 (eigenvalues of ``B^-1 A``); ``"dense"``: the
         symmetric-definite pencil, all modes, O(n^3); ``"banded"``: the lowest mode in O(n);
@@ -122,11 +126,13 @@ def critical_force(chain: Chain, method: str = "auto", gradient: bool = False) -
     >>> [round(float(v), 12) for v in dk]   # F = k2 (1/L1 + 1/L2)
     [1.0, 2.0]
     """
+    c: Chain = _arrays.as_chain(chain)
+    method = _arrays.check_option(method, "method", METHODS)
     if gradient:
-        return _design_gradient(chain, method)
-    f = _core.critical_force(chain, method)
+        return _design_gradient(c, method)
+    f = _core.critical_force(c, method)
     if method in ("paper", "dense"):
-        _check_loads(chain, method, [f], [_core.critical_force(chain, "banded")])
+        _check_loads(c, method, [f], [_core.critical_force(c, "banded")])
     return f
 
 
@@ -143,14 +149,14 @@ def _mode(d: dict) -> Mode:
 
 
 def buckling_modes(
-    chain: Chain, method: str = "auto", count: Optional[int] = None
+    chain: Chain | Tuple[Any, ...], method: str = "auto", count: Optional[int] = None
 ) -> BucklingAnalysis:
     """Buckling loads and mode shapes of a straight chain, lowest load first.
 
     Parameters
     ----------
-    chain : Chain
-        A straight chain.
+    chain : Chain or tuple
+        A straight chain, or ``(lengths, stiffness[, initial_angles])``.
     method : {"auto", "paper", "dense", "banded"}
         See :func:`critical_force`. Only ``"paper"`` fills ``eigenvalues``.
     count : int, optional
@@ -193,10 +199,12 @@ def buckling_modes(
     >>> [round(float(v), 4) for v in a.eigenvalues]
     [-1.0822, -0.4337, -0.2841, 0.0, 0.0]
     """
-    r = _core.buckling_modes(chain, method, count)
+    c: Chain = _arrays.as_chain(chain)
+    method = _arrays.check_option(method, "method", METHODS)
+    r = _core.buckling_modes(c, method, count)
     if method in ("paper", "dense"):
-        ref = _core.buckling_modes(chain, "banded", len(r["modes"]))["modes"]
-        _check_loads(chain, method, [m["load"] for m in r["modes"]], [m["load"] for m in ref])
+        ref = _core.buckling_modes(c, "banded", len(r["modes"]))["modes"]
+        _check_loads(c, method, [m["load"] for m in r["modes"]], [m["load"] for m in ref])
     return BucklingAnalysis(
         critical_force=r["critical_force"],
         modes=tuple(_mode(m) for m in r["modes"]),

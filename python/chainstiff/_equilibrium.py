@@ -12,7 +12,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from . import _core
+from . import _arrays, _core
 from ._results import Curve, Curves, Equilibrium, Event
 
 __all__ = [
@@ -26,15 +26,7 @@ __all__ = [
 _FOLLOW = ("stable", "global")
 
 
-def _chain(chain: object) -> "_core.Chain":
-    if isinstance(chain, _core.Chain):
-        return chain
-    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3):
-        return _core.Chain(*chain)
-    raise _core.InvalidInputError(
-        "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "
-        f"got {type(chain).__name__}"
-    )
+_chain = _arrays.as_chain
 
 
 def _follow(follow: object) -> str:
