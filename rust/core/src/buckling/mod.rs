@@ -17,6 +17,7 @@ pub mod banded;
 pub mod batch;
 pub mod bidiagonal;
 pub mod dense;
+pub mod lanes;
 pub mod paper;
 pub mod pencil;
 
