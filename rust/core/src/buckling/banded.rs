@@ -219,6 +219,10 @@ impl Banded {
         if passive_count(stiffness) >= 2 {
             return Ok(0.0);
         }
+        // certified alike, faster: the lanes kernel's schedule or the lean sweep
+        if let Some(v) = super::lean::lowest_load(lengths, stiffness)? {
+            return Ok(v);
+        }
         self.tgk.setup(lengths, stiffness);
         self.found.clear();
         let hi = self.tgk.upper;
@@ -266,7 +270,13 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
 /// iteration (see the module notes).
 pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<BucklingAnalysis> {
     let n = lengths.len();
-    let loads = Banded::new().loads(lengths, stiffness, count)?;
+    let mut loads = Banded::new().loads(lengths, stiffness, count)?;
+    // the lowest load as `critical_force` gives it (the same certified number, bit for bit)
+    if loads.first().is_some_and(|&v| v > 0.0) {
+        if let Some(v) = super::lean::lowest_load(lengths, stiffness)? {
+            loads[0] = v;
+        }
+    }
     let mut sh = Shapes::default();
     sh.setup(lengths, stiffness);
     let mut q = vec![0.0; n];

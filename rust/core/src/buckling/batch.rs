@@ -14,6 +14,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use rayon::prelude::*;
 
 use super::banded::Banded;
+use super::lanes;
 use crate::chain::validate;
 use crate::error::Error;
 
@@ -106,7 +107,7 @@ pub fn critical_forces(
     out.par_chunks_mut(ROWS_PER_TASK)
         .enumerate()
         .for_each_init(Banded::new, |ws, (c, chunk)| {
-            for (r, slot) in chunk.iter_mut().enumerate() {
+            let mut solve_row = |r: usize, slot: &mut f64| {
                 let row = c * ROWS_PER_TASK + r;
                 let l = &lengths[row * n..(row + 1) * n];
                 let k = &stiffness[row * n..(row + 1) * n];
@@ -131,6 +132,18 @@ pub fn critical_forces(
                         }
                     }
                 }
+            };
+            // short chains: eight at a time in SIMD lanes, the rows it cannot certify (and
+            // bad rows, for their error) one by one as below
+            if lanes::supports(n) {
+                let rows = c * ROWS_PER_TASK * n..(c * ROWS_PER_TASK + chunk.len()) * n;
+                let (l, k) = (&lengths[rows.clone()], &stiffness[rows]);
+                lanes::critical_forces(l, k, n, chunk, &mut solve_row);
+            } else {
+                chunk
+                    .iter_mut()
+                    .enumerate()
+                    .for_each(|(r, s)| solve_row(r, s));
             }
         });
     match first_err.into_inner() {

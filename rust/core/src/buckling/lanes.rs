@@ -68,7 +68,7 @@ pub const TGK_STEPS: usize = 2;
 const STEP_TOL: f64 = 1e-9;
 
 /// Chains per block (one `[f64; W]` per quantity).
-const W: usize = 8;
+const LANES: usize = 8;
 /// Columns of the sweep at most.
 const MCOL: usize = MAX_LINKS - 1;
 /// Rows per call of the instruction-set-specific kernel (its certificate flags live on the
@@ -220,11 +220,17 @@ unsafe fn kernel_avx512(l: &[f64], k: &[f64], n: usize, out: &mut [f64], ok: &mu
     kernel(l, k, n, out, ok)
 }
 
-type V = [f64; W];
-
 /// All rows, `W` at a time (the last block padded with a valid dummy chain).
+/// `|x| < 2^-600` or NaN: a pivot too small to trust its sign without substitution.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+fn tiny(x: f64) -> bool {
+    !(x.abs() >= TINY)
+}
+
 #[inline(always)]
 fn kernel(lengths: &[f64], stiffness: &[f64], n: usize, out: &mut [f64], ok: &mut [bool]) {
+    const W: usize = LANES;
     let rows = out.len();
     let mut l = [[1.0; W]; MAX_LINKS];
     let mut k = [[1.0; W]; MAX_LINKS];
@@ -244,33 +250,51 @@ fn kernel(lengths: &[f64], stiffness: &[f64], n: usize, out: &mut [f64], ok: &mu
             }
         }
         let (v, cert) = block(&l, &k, n);
-        for j in 0..lanes {
-            out[r0 + j] = v[j];
-            ok[r0 + j] = cert[j];
-        }
+        out[r0..r0 + lanes].copy_from_slice(&v[..lanes]);
+        ok[r0..r0 + lanes].copy_from_slice(&cert[..lanes]);
     }
-}
-
-#[inline(always)]
-fn splat(x: f64) -> V {
-    [x; W]
 }
 
 /// `2^(e + 1)` and its inverse, `2^e <= x < 2^(e + 1)`, for positive normal `x`.
 #[inline(always)]
 fn pow2_above(x: f64) -> (f64, f64) {
     let e = ((x.to_bits() >> 52) & 0x7ff).clamp(1, 2045);
-    (f64::from_bits((e + 1) << 52), f64::from_bits((2045 - e) << 52))
+    (
+        f64::from_bits((e + 1) << 52),
+        f64::from_bits((2045 - e) << 52),
+    )
+}
+
+/// The critical force of one chain (validated or not) by the same schedule, in one lane:
+/// bit for bit the number the batch kernel gives for it. `None` when the lane is not
+/// certified (or `n` is out of range): then the banded solver must answer.
+pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Option<f64> {
+    let n = lengths.len();
+    if !supports(n) || stiffness.len() != n {
+        return None;
+    }
+    let mut l = [[1.0; 1]; MAX_LINKS];
+    let mut k = [[1.0; 1]; MAX_LINKS];
+    for i in 0..n {
+        l[i][0] = lengths[i];
+        k[i][0] = stiffness[i];
+    }
+    let (v, ok) = block::<1>(&l, &k, n);
+    ok[0].then_some(v[0])
 }
 
 /// One block of `W` chains: the critical force of each lane and whether it is certified.
 #[inline(always)]
-fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
+fn block<const W: usize>(
+    l: &[[f64; W]; MAX_LINKS],
+    k: &[[f64; W]; MAX_LINKS],
+    n: usize,
+) -> ([f64; W], [bool; W]) {
     let m = n - 1;
     let (lo, hi) = MAGNITUDE_RANGE;
     // 1. input check
     let mut good = [true; W];
-    let mut passive = splat(0.0);
+    let mut passive = [0.0; W];
     for i in 0..n {
         for j in 0..W {
             let (x, y) = (l[i][j], k[i][j]);
@@ -287,13 +311,13 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
     let valid = good;
 
     // 2. setup, as `Tgk::setup`, then scaled by the power of two sigma
-    let mut a = [splat(0.0); MCOL];
-    let mut b = [splat(0.0); MCOL];
-    let mut t = [splat(0.0); MCOL];
-    let mut kappa = splat(0.0);
+    let mut a = [[0.0; W]; MCOL];
+    let mut b = [[0.0; W]; MCOL];
+    let mut t = [[0.0; W]; MCOL];
+    let mut kappa = [0.0; W];
     let mut elastic = [false; W];
-    let mut total = splat(0.0);
-    let mut inv_next = splat(0.0);
+    let mut total = [0.0; W];
+    let mut inv_next = [0.0; W];
     for j in 0..W {
         kappa[j] = k[0][j] / (l[0][j] * l[0][j]);
         elastic[j] = kappa[j] > 0.0;
@@ -304,14 +328,14 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
             total[j] += li[j];
         }
     }
-    let mut scale = splat(0.0);
+    let mut scale = [0.0; W];
     for j in 0..W {
         if !elastic[j] {
             total[j] = 1.0;
         }
         scale[j] = l[0][j] / total[j];
     }
-    let (mut suffix, mut prev_ea, mut gmax) = (splat(0.0), splat(0.0), splat(0.0));
+    let (mut suffix, mut prev_ea, mut gmax) = ([0.0f64; W], [0.0f64; W], [0.0f64; W]);
     for c in (0..m).rev() {
         let s = m - 1 - c;
         for j in 0..W {
@@ -322,14 +346,18 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
             suffix[j] += l[c + 1][j];
             a[s][j] = ea;
             b[s][j] = eb;
-            t[s][j] = if elastic[j] { scale[j] * suffix[j] } else { 0.0 };
+            t[s][j] = if elastic[j] {
+                scale[j] * suffix[j]
+            } else {
+                0.0
+            };
             gmax[j] = gmax[j].max(ea + eb).max(ea + prev_ea[j]);
             prev_ea[j] = eb;
             inv_next[j] = inv;
         }
     }
-    let mut sigma = splat(0.0);
-    let mut inv_sigma = splat(0.0);
+    let mut sigma = [0.0; W];
+    let mut inv_sigma = [0.0; W];
     for j in 0..W {
         let g = gmax[j].max(prev_ea[j]);
         let l0 = l[0][j];
@@ -355,15 +383,15 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
     }
 
     // 3. coefficients of G(y), y = -x, by the sweep's recursion (like-signed updates)
-    let mut qp = [splat(0.0); MAX_LINKS];
-    let mut ep = [splat(0.0); MAX_LINKS];
-    let mut vp = [splat(0.0); MAX_LINKS];
-    qp[0] = splat(1.0);
-    ep[0] = splat(1.0);
+    let mut qp = [[0.0; W]; MAX_LINKS];
+    let mut ep = [[0.0; W]; MAX_LINKS];
+    let mut vp = [[0.0; W]; MAX_LINKS];
+    qp[0] = [1.0; W];
+    ep[0] = [1.0; W];
     for s in 0..m {
         let (aa, bb, tt) = (a[s], b[s], t[s]);
         for d in (0..=s + 1).rev() {
-            let qprev = if d > 0 { qp[d - 1] } else { splat(0.0) };
+            let qprev = if d > 0 { qp[d - 1] } else { [0.0; W] };
             for j in 0..W {
                 let qold = qp[d][j];
                 vp[d][j] = tt[j] * qold + aa[j] * vp[d][j];
@@ -373,7 +401,7 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
             }
         }
     }
-    let mut c = [splat(0.0); MAX_LINKS];
+    let mut c = [[0.0; W]; MAX_LINKS];
     for d in 0..=m {
         for j in 0..W {
             c[d][j] = qp[d][j] + kappa[j] * vp[d][j];
@@ -382,7 +410,7 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
 
     // 4. one Laguerre step from 0, then Halley steps
     let deg = m as f64;
-    let mut x = splat(0.0);
+    let mut x = [0.0; W];
     for j in 0..W {
         let g = -c[1][j] / c[0][j];
         let r2 = if m >= 2 { 2.0 * c[2][j] / c[0][j] } else { 0.0 };
@@ -392,8 +420,8 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
     }
     for _ in 0..LAGUERRE_STEPS {
         let mut p = c[m];
-        let mut p1 = splat(0.0);
-        let mut p2 = splat(0.0);
+        let mut p1 = [0.0; W];
+        let mut p2 = [0.0; W];
         for d in (0..m).rev() {
             for j in 0..W {
                 let z = -x[j];
@@ -417,11 +445,11 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
     // accurate as the banded solver's evaluation: each pivot exact for slightly perturbed
     // entries), which removes the polynomial's conditioning from the answer; a lane whose
     // last step is larger than STEP_TOL relatively is not taken as converged (fallback)
-    let mut last = splat(0.0);
+    let mut last = [0.0; W];
     for _ in 0..TGK_STEPS {
-        let (mut q, mut e, mut u) = (splat(1.0), splat(1.0), splat(0.0));
-        let (mut dq, mut de, mut du) = (splat(0.0), splat(0.0), splat(0.0));
-        let (mut d2q, mut d2e, mut d2u) = (splat(0.0), splat(0.0), splat(0.0));
+        let (mut q, mut e, mut u) = ([1.0; W], [1.0; W], [0.0; W]);
+        let (mut dq, mut de, mut du) = ([0.0; W], [0.0; W], [0.0; W]);
+        let (mut d2q, mut d2e, mut d2u) = ([0.0; W], [0.0; W], [0.0; W]);
         for s in 0..m {
             let (aa, bb, tt) = (a[s], b[s], t[s]);
             for j in 0..W {
@@ -452,15 +480,15 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
     }
 
     // 5. certificate: counts at x (1 -+ delta) in one pass
-    let mut sa = splat(0.0);
-    let mut sb = splat(0.0);
+    let mut sa = [0.0; W];
+    let mut sb = [0.0; W];
     for j in 0..W {
         good[j] &= x[j] >= COEF_MIN && x[j] <= 1.0;
         sa[j] = x[j] * (1.0 - DELTA);
         sb[j] = x[j] * (1.0 + DELTA);
     }
-    let (mut qa, mut ea, mut ua) = (splat(1.0), splat(1.0), splat(0.0));
-    let (mut qb, mut eb, mut ub) = (splat(1.0), splat(1.0), splat(0.0));
+    let (mut qa, mut ea, mut ua) = ([1.0; W], [1.0; W], [0.0; W]);
+    let (mut qb, mut eb, mut ub) = ([1.0; W], [1.0; W], [0.0; W]);
     let mut diff_a = [0u64; W];
     let mut diff_b = [0u64; W];
     let mut small = [false; W];
@@ -470,32 +498,32 @@ fn block(l: &[V; MAX_LINKS], k: &[V; MAX_LINKS], n: usize) -> (V, [bool; W]) {
             let en = sa[j] * qa[j] - aa[j] * ea[j];
             let qn = en - bb[j] * qa[j];
             ua[j] = tt[j] * qa[j] - aa[j] * ua[j];
-            diff_a[j] += ((en.to_bits() ^ qa[j].to_bits()) >> 63)
-                + ((qn.to_bits() ^ en.to_bits()) >> 63);
+            diff_a[j] +=
+                ((en.to_bits() ^ qa[j].to_bits()) >> 63) + ((qn.to_bits() ^ en.to_bits()) >> 63);
             let fb = sb[j] * qb[j] - aa[j] * eb[j];
             let gb = fb - bb[j] * qb[j];
             ub[j] = tt[j] * qb[j] - aa[j] * ub[j];
-            diff_b[j] += ((fb.to_bits() ^ qb[j].to_bits()) >> 63)
-                + ((gb.to_bits() ^ fb.to_bits()) >> 63);
-            small[j] |= !(en.abs() >= TINY)
-                | !(qn.abs() >= TINY)
-                | !(fb.abs() >= TINY)
-                | !(gb.abs() >= TINY)
-                | (elastic[j] & (!(ua[j].abs() >= TINY) | !(ub[j].abs() >= TINY)));
+            diff_b[j] +=
+                ((fb.to_bits() ^ qb[j].to_bits()) >> 63) + ((gb.to_bits() ^ fb.to_bits()) >> 63);
+            small[j] |= tiny(en)
+                | tiny(qn)
+                | tiny(fb)
+                | tiny(gb)
+                | (elastic[j] & (tiny(ua[j]) | tiny(ub[j])));
             qa[j] = qn;
             ea[j] = en;
             qb[j] = gb;
             eb[j] = fb;
         }
     }
-    let mut v = splat(0.0);
+    let mut v = [0.0; W];
     let mut cert = [false; W];
     for j in 0..W {
         let (mut na, mut nb) = (m as i64 - diff_a[j] as i64, m as i64 - diff_b[j] as i64);
         if elastic[j] {
             let fa = qa[j] - kappa[j] * ua[j];
             let fb = qb[j] - kappa[j] * ub[j];
-            small[j] |= !(fa.abs() >= TINY) | !(fb.abs() >= TINY);
+            small[j] |= tiny(fa) | tiny(fb);
             na -= ((fa > 0.0) != (qa[j] > 0.0)) as i64;
             nb -= ((fb > 0.0) != (qb[j] > 0.0)) as i64;
         }
@@ -514,7 +542,10 @@ mod tests {
     fn pow2_above_brackets() {
         for x in [f64::MIN_POSITIVE, 0.75, 1.0, 3.0, 1e200] {
             let (s, i) = pow2_above(x);
-            assert!(s > x && s <= 2.0 * x.max(f64::MIN_POSITIVE) * 2.0, "{x} {s}");
+            assert!(
+                s > x && s <= 2.0 * x.max(f64::MIN_POSITIVE) * 2.0,
+                "{x} {s}"
+            );
             assert_eq!(s * i, 1.0);
         }
     }

@@ -18,6 +18,7 @@ pub mod batch;
 pub mod bidiagonal;
 pub mod dense;
 pub mod lanes;
+pub mod lean;
 pub mod paper;
 pub mod pencil;
 

@@ -1,0 +1,340 @@
+//! The lowest load of a long chain by a lean version of the banded solver's sweep, and the
+//! dispatch of the critical force to the fastest certified path.
+//!
+//! The banded solver's sweep (see [`super::bidiagonal`]) is a serial recursion per link;
+//! at `n = 10^6` its cost is the length of that dependency chain plus what sits on it. This
+//! module evaluates the same recursion with nothing else on the critical path:
+//!
+//! - the coefficients `(ea, eb, t)` are computed by the same operations as
+//!   [`super::bidiagonal::Tgk::setup`] and divided by a power of two `sigma` above every load
+//!   (exact), folded into the first sweep (at `s = 0`), so every coefficient is `<= 1` and the
+//!   state grows at most threefold per link;
+//! - hence the overflow check (and the power-of-two renormalisation) runs once every
+//!   [`CHECK_EVERY`] links instead of on every link;
+//! - no zero-pivot substitution: a pivot below `2^-600` in magnitude (after which a
+//!   substituted or subnormal value could change a sign) sets a flag, and the whole
+//!   computation is handed back to the banded solver;
+//! - the Sturm count is read from sign bits (`(x ^ y) >> 63`), no compare-and-branch;
+//! - Laguerre's iteration stops as soon as its step is below [`STOP`] relatively: the
+//!   convergence is cubic, so the next iterate, which is returned, is exact to rounding, and
+//!   the sweep that would only confirm it is saved;
+//! - both certificate counts, at `v (1 -+ delta)`, run in one pass (two independent chains).
+//!
+//! The state differs from the banded solver's by exact powers of two only, so every count is
+//! the count the banded solver computes, and the answer is certified by its criterion
+//! (`#loads < v (1 - delta) == 0 < #loads < v (1 + delta)`). Anything unusual (a count other
+//! than 0 or 1 during the iteration, a step out of the bracket, a flag, a failed certificate,
+//! too many steps) returns `None` and the banded solver answers.
+
+use super::lanes;
+use crate::alloc::try_with_capacity;
+use crate::error::Result;
+
+/// Shortest chain for the lean sweep (shorter ones go to [`lanes`]).
+pub const MIN_LINKS: usize = lanes::MAX_LINKS + 1;
+
+/// Links between overflow checks.
+pub const CHECK_EVERY: usize = 8;
+
+/// Relative Laguerre step below which the next iterate is taken as converged.
+pub const STOP: f64 = 3e-6;
+
+/// Sweeps of Laguerre's iteration before giving up to the banded solver.
+const MAX_STEPS: usize = 40;
+
+const BIG: f64 = 2.037035976334486e90; // 2^300
+const SMALL: f64 = 4.909093465297727e-91; // 2^-300
+/// `2^-600`: smallest pivot magnitude accepted.
+const TINY: f64 = 2.4147364481224816e-181;
+/// 2^-100: a zero pivot of the first sweep becomes this relative size (as in the banded
+/// solver; only the start of the iteration depends on it).
+const TINY_REL: f64 = 7.888609052210118e-31;
+
+/// `|x| < 2^-600` or NaN: a pivot too small to trust its sign without substitution.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+fn tiny(x: f64) -> bool {
+    !(x.abs() >= TINY)
+}
+
+#[inline(always)]
+fn pow2_inv(x: f64) -> f64 {
+    // 2^-e with e the binary exponent of the positive normal number x
+    let e = ((x.to_bits() >> 52) & 0x7ff) as i64 - 1023;
+    f64::from_bits(((1023 - e) as u64) << 52)
+}
+
+#[inline(always)]
+fn sign_differs(x: f64, y: f64) -> u64 {
+    (x.to_bits() ^ y.to_bits()) >> 63
+}
+
+/// The lowest load (`> 0`) of a valid, non-mechanism chain by the fastest certified path:
+/// the lanes kernel's schedule for `n <= lanes::MAX_LINKS`, the lean sweep from
+/// [`MIN_LINKS`] on. `Ok(None)`: not certified this way; the banded solver must answer.
+pub fn lowest_load(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>> {
+    if lanes::supports(lengths.len()) {
+        Ok(lanes::critical_force(lengths, stiffness))
+    } else {
+        critical_force(lengths, stiffness)
+    }
+}
+
+/// The chain's sweep coefficients, scaled by `1/sigma`, and `kappa` (`k_1 / L_1^2`).
+struct Sweep {
+    coef: Vec<[f64; 3]>,
+    kappa: f64,
+}
+
+/// One evaluation: count, `F'/F` and `(F'/F)^2 - F''/F` at the scaled shift.
+struct Eval {
+    count: i64,
+    g: f64,
+    h: f64,
+}
+
+/// The lowest load of a valid chain of at least [`MIN_LINKS`] links that is not a mechanism,
+/// by the lean sweep; `Ok(None)` where it does not certify (then the banded solver answers).
+/// Errors: [`crate::Error::OutOfMemory`] for the coefficients (24 bytes per link).
+pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>> {
+    let n = lengths.len();
+    if n < MIN_LINKS || stiffness.len() != n {
+        return Ok(None);
+    }
+    let m = n - 1;
+    let mut coef: Vec<[f64; 3]> = try_with_capacity("the lean sweep's coefficients", n, m)?;
+    // as `Tgk::setup`, operation for operation
+    let kappa = stiffness[0] / (lengths[0] * lengths[0]);
+    let elastic = kappa > 0.0;
+    let total: f64 = if elastic { lengths.iter().sum() } else { 1.0 };
+    let scale = lengths[0] / total;
+    let mut suffix = 0.0;
+    let mut inv_next = 1.0 / lengths[n - 1];
+    let (mut prev_ea, mut gmax) = (0.0f64, 0.0f64);
+    for c in (0..n - 1).rev() {
+        let k = stiffness[c + 1];
+        let inv = 1.0 / lengths[c];
+        let ea = k * inv_next;
+        let eb = k * inv;
+        suffix += lengths[c + 1];
+        let t = if elastic { scale * suffix } else { 0.0 };
+        coef.push([ea, eb, t]);
+        gmax = gmax.max(ea + eb).max(ea + prev_ea);
+        prev_ea = eb;
+        inv_next = inv;
+    }
+    gmax = gmax.max(prev_ea);
+    let t1 = if elastic {
+        lengths[0] * (total - lengths[0]) / total
+    } else {
+        0.0
+    };
+    let upper = (2.0 * gmax + kappa * t1) * (1.0 + 1e-12) + f64::MIN_POSITIVE;
+    if !upper.is_finite() {
+        return Ok(None);
+    }
+    // sigma = 2^(e+1) > upper
+    let e = ((upper.to_bits() >> 52) & 0x7ff).clamp(1, 2045);
+    let (sigma, inv_sigma) = (
+        f64::from_bits((e + 1) << 52),
+        f64::from_bits((2045 - e) << 52),
+    );
+    let mut sw = Sweep { coef, kappa };
+    // the first sweep, at s = 0, scales the coefficients as it goes
+    let Some(ev) = sw.eval_at_zero(inv_sigma) else {
+        return Ok(None);
+    };
+    let deg = m as f64;
+    let laguerre = |ev: &Eval, x: f64, right: bool| -> f64 {
+        if ev.g.is_infinite() {
+            return x;
+        }
+        let disc = ((deg - 1.0) * (deg * ev.h - ev.g * ev.g)).max(0.0).sqrt();
+        let den = if right { ev.g - disc } else { ev.g + disc };
+        x - deg / den
+    };
+    let (mut lo, mut hi) = (0.0f64, upper * inv_sigma);
+    let mut x = laguerre(&ev, 0.0, true);
+    let delta = 1e-13 * (m as f64 / 1e4).sqrt().max(1.0);
+    for _ in 0..MAX_STEPS {
+        if !(x > lo && x < hi) {
+            return Ok(None);
+        }
+        crate::cancel::check()?;
+        let Some(ev) = sw.eval(x) else {
+            return Ok(None);
+        };
+        let right = match ev.count {
+            0 => {
+                lo = x;
+                true
+            }
+            1 => {
+                hi = x;
+                false
+            }
+            _ => return Ok(None),
+        };
+        let cand = laguerre(&ev, x, right);
+        if !(cand >= lo && cand <= hi) {
+            return Ok(None);
+        }
+        if (cand - x).abs() <= STOP * cand {
+            let (a, b) = (cand * (1.0 - delta), cand * (1.0 + delta));
+            return Ok(match sw.count2(a, b) {
+                Some((0, cb)) if cb >= 1 => Some(cand * sigma),
+                _ => None,
+            });
+        }
+        x = cand;
+    }
+    Ok(None)
+}
+
+impl Sweep {
+    /// `F'/F` and `(F'/F)^2 - F''/F` at `s = 0`, scaling the coefficients by `inv_sigma` on
+    /// the way (zero pivots substituted as in the banded solver: only the start depends on
+    /// this sweep).
+    fn eval_at_zero(&mut self, inv_sigma: f64) -> Option<Eval> {
+        let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
+        let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
+        for c in self.coef.iter_mut() {
+            let [ea, eb, t] = [c[0] * inv_sigma, c[1] * inv_sigma, c[2] * inv_sigma];
+            *c = [ea, eb, t];
+            let mut en = -ea * e;
+            if en == 0.0 {
+                en = q * TINY_REL;
+            }
+            let mut qn = en - eb * q;
+            if qn == 0.0 {
+                qn = en * TINY_REL;
+            }
+            let den = q - ea * de;
+            let dqn = den - eb * dq;
+            let d2en = 2.0 * dq - ea * d2e;
+            let d2qn = d2en - eb * d2q;
+            u = t * q - ea * u;
+            du = t * dq - ea * du;
+            d2u = t * d2q - ea * d2u;
+            (q, e, dq, de, d2q, d2e) = (qn, en, dqn, den, d2qn, d2en);
+            let mx = q.abs().max(e.abs());
+            if !(mx < BIG && mx > SMALL) {
+                if !mx.is_finite() {
+                    return None;
+                }
+                let f = pow2_inv(mx);
+                for v in [
+                    &mut q, &mut e, &mut dq, &mut de, &mut d2q, &mut d2e, &mut u, &mut du, &mut d2u,
+                ] {
+                    *v *= f;
+                }
+            }
+        }
+        let k = self.kappa;
+        let (f, f1, f2) = (q - k * u, dq - k * du, d2q - k * d2u);
+        let g = f1 / f;
+        let h = g * g - f2 / f;
+        (g.is_finite() && h.is_finite()).then_some(Eval { count: 0, g, h })
+    }
+
+    /// Count and logarithmic derivatives at the scaled shift `s` (lean; `None` on a flag).
+    fn eval(&self, s: f64) -> Option<Eval> {
+        let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
+        let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
+        let mut diff = 0u64;
+        let mut small = false;
+        for block in self.coef.chunks(CHECK_EVERY) {
+            for &[ea, eb, t] in block {
+                let en = s * q - ea * e;
+                let qn = en - eb * q;
+                let den = q + s * dq - ea * de;
+                let dqn = den - eb * dq;
+                let d2en = 2.0 * dq + s * d2q - ea * d2e;
+                let d2qn = d2en - eb * d2q;
+                u = t * q - ea * u;
+                du = t * dq - ea * du;
+                d2u = t * d2q - ea * d2u;
+                diff += sign_differs(en, q) + sign_differs(qn, en);
+                small |= tiny(en) | tiny(qn);
+                (q, e, dq, de, d2q, d2e) = (qn, en, dqn, den, d2qn, d2en);
+            }
+            let mx = q.abs().max(e.abs());
+            if !(mx < BIG && mx > SMALL) {
+                if !mx.is_finite() {
+                    return None;
+                }
+                let f = pow2_inv(mx);
+                for v in [
+                    &mut q, &mut e, &mut dq, &mut de, &mut d2q, &mut d2e, &mut u, &mut du, &mut d2u,
+                ] {
+                    *v *= f;
+                }
+            }
+        }
+        if small {
+            return None;
+        }
+        let k = self.kappa;
+        let mut count = self.coef.len() as i64 - diff as i64;
+        let (f, f1, f2) = (q - k * u, dq - k * du, d2q - k * d2u);
+        if k > 0.0 {
+            if f == 0.0 || !f.is_finite() {
+                return None;
+            }
+            count -= sign_differs(f, q) as i64;
+        }
+        let g = f1 / f;
+        let h = g * g - f2 / f;
+        (g.is_finite() && h.is_finite()).then_some(Eval { count, g, h })
+    }
+
+    /// The Sturm counts at the scaled shifts `a` and `b`, in one pass (`None` on a flag).
+    fn count2(&self, a: f64, b: f64) -> Option<(i64, i64)> {
+        let (mut qa, mut ea_, mut ua) = (1.0f64, 1.0f64, 0.0f64);
+        let (mut qb, mut eb_, mut ub) = (1.0f64, 1.0f64, 0.0f64);
+        let (mut da, mut db) = (0u64, 0u64);
+        let mut small = false;
+        for block in self.coef.chunks(CHECK_EVERY) {
+            for &[ea, eb, t] in block {
+                let en = a * qa - ea * ea_;
+                let qn = en - eb * qa;
+                ua = t * qa - ea * ua;
+                let fn_ = b * qb - ea * eb_;
+                let gn = fn_ - eb * qb;
+                ub = t * qb - ea * ub;
+                da += sign_differs(en, qa) + sign_differs(qn, en);
+                db += sign_differs(fn_, qb) + sign_differs(gn, fn_);
+                small |= tiny(en) | tiny(qn) | tiny(fn_) | tiny(gn);
+                (qa, ea_, qb, eb_) = (qn, en, gn, fn_);
+            }
+            for (q, e, u) in [(&mut qa, &mut ea_, &mut ua), (&mut qb, &mut eb_, &mut ub)] {
+                let mx = q.abs().max(e.abs());
+                if !(mx < BIG && mx > SMALL) {
+                    if !mx.is_finite() {
+                        return None;
+                    }
+                    let f = pow2_inv(mx);
+                    *q *= f;
+                    *e *= f;
+                    *u *= f;
+                }
+            }
+        }
+        if small {
+            return None;
+        }
+        let m = self.coef.len() as i64;
+        let (mut ca, mut cb) = (m - da as i64, m - db as i64);
+        if self.kappa > 0.0 {
+            let (fa, fb) = (qa - self.kappa * ua, qb - self.kappa * ub);
+            if fa == 0.0 || fb == 0.0 || !(fa.is_finite() && fb.is_finite()) {
+                return None;
+            }
+            ca -= sign_differs(fa, qa) as i64;
+            cb -= sign_differs(fb, qb) as i64;
+        }
+        Some((ca, cb))
+    }
+}
