@@ -1,7 +1,7 @@
 """Type stubs of the compiled extension ``chainstiff._core`` (the thin PyO3 skin of the Rust
 core). The public, documented API is in :mod:`chainstiff`; these are its building blocks."""
 
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -51,7 +51,9 @@ def critical_forces(
     on_invalid: str = "raise",
     start: int = 0,
     stop: Optional[int] = None,
+    progress: Optional[Callable[[int], object]] = None,
 ) -> npt.NDArray[np.float64]: ...
+def simd_level() -> str: ...
 
 # --- equilibria, curves -------------------------------------------------------------------
 # (angles, fx, fy, energy, kind, label, dx, dy, tip_stiffness (2, 2))

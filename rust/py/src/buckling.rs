@@ -1,6 +1,9 @@
 //! Bindings of straight-chain buckling: convert, release the GIL, map errors.
 
-use chainstiff_core::buckling::{self, Method, Mode, OnInvalid, RowError};
+use std::sync::Mutex;
+
+use chainstiff_core::buckling::{self, lanes, Method, Mode, OnInvalid, RowError};
+use chainstiff_core::cancel;
 use chainstiff_core::Error;
 use numpy::{PyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
@@ -106,8 +109,11 @@ fn row_err(e: RowError) -> PyErr {
 
 /// Critical forces of the rows of ``lengths`` and ``stiffness`` (2-D float arrays of the
 /// same shape ``(B, n)``), rows ``start..stop``, into a new ``(stop - start,)`` array.
+/// Batches larger than one chunk run in chunks inside one call: between chunks Ctrl-C is
+/// honoured and ``progress(rows_done_in_chunk)`` is called (e.g. a tqdm bar's ``update``).
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=0, stop=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=0, stop=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
 fn critical_forces<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
@@ -116,6 +122,7 @@ fn critical_forces<'py>(
     on_invalid: &str,
     start: usize,
     stop: Option<usize>,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
     let threads = match threads {
@@ -143,17 +150,55 @@ fn critical_forces<'py>(
     };
     let (ls, ks) = (&ls[start * n..stop * n], &ks[start * n..stop * n]);
     let mut out = vec![0.0; stop - start];
-    let res = py.detach(|| {
-        buckling::batch::with_threads(threads, || {
-            buckling::critical_forces(ls, ks, n, &mut out, oi, start)
-        })
-    });
-    res.map_err(to_py)?.map_err(row_err)?;
+    if progress.is_none() && out.len() <= lanes::CHUNK_ROWS {
+        let res = py.detach(|| {
+            buckling::batch::with_threads(threads, || {
+                buckling::critical_forces(ls, ks, n, &mut out, oi, start)
+            })
+        });
+        res.map_err(to_py)?.map_err(row_err)?;
+    } else {
+        // one core call in chunks; between chunks (on this, the calling thread) the GIL is
+        // taken back briefly to check for Ctrl-C and report progress
+        let token = cancel::Token::new();
+        let raised: Mutex<Option<PyErr>> = Mutex::new(None);
+        let tick = |done: usize| {
+            Python::attach(|py| {
+                let r = py.check_signals().and_then(|_| match &progress {
+                    Some(cb) => cb.call1(py, (done,)).map(|_| ()),
+                    None => Ok(()),
+                });
+                if let Err(e) = r {
+                    if let Ok(mut g) = raised.lock() {
+                        g.get_or_insert(e);
+                    }
+                    token.cancel();
+                }
+            })
+        };
+        let res = py.detach(|| {
+            cancel::scope(&token, || {
+                lanes::critical_forces_chunked(ls, ks, n, &mut out, oi, start, threads, &tick)
+            })
+        });
+        if let Some(e) = raised.into_inner().ok().flatten() {
+            return Err(e);
+        }
+        res.map_err(row_err)?;
+    }
     let arr = PyArray1::from_vec(py, out);
     Ok(arr)
 }
 
+/// The instruction set of the batch kernel (``"baseline"``, ``"avx2"``, ``"avx512"``; the
+/// environment variable ``CHAINSTIFF_SIMD=baseline`` forces the baseline).
+#[pyfunction]
+fn simd_level() -> &'static str {
+    lanes::isa().name()
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(simd_level, m)?)?;
     m.add_function(wrap_pyfunction!(critical_force, m)?)?;
     m.add_function(wrap_pyfunction!(buckling_modes, m)?)?;
     m.add_function(wrap_pyfunction!(critical_forces, m)?)?;

@@ -208,6 +208,54 @@ pub fn critical_forces_with(
     }
 }
 
+/// Rows per step of [`critical_forces_chunked`] (a few ms of work: the granularity of its
+/// progress reports and of Ctrl-C).
+pub const CHUNK_ROWS: usize = 1 << 16;
+
+/// [`super::batch::critical_forces`] over a whole batch in one call, [`CHUNK_ROWS`] rows at a
+/// time on `threads` threads ([`super::batch::with_threads`]), on the calling thread between
+/// chunks: before each chunk [`crate::cancel::check`] (an interrupted batch is
+/// `RowError { row: None, error: Interrupted }`), after each `progress(rows of that chunk)`.
+/// The results, and the row of the first error, are those of one
+/// [`super::batch::critical_forces`] call on the whole batch.
+#[allow(clippy::too_many_arguments)]
+pub fn critical_forces_chunked(
+    lengths: &[f64],
+    stiffness: &[f64],
+    n: usize,
+    out: &mut [f64],
+    on_invalid: super::OnInvalid,
+    first_row: usize,
+    threads: Option<usize>,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(), super::RowError> {
+    use super::batch::{critical_forces, with_threads};
+    use super::RowError;
+    let rows = out.len();
+    if lengths.len() != rows * n || stiffness.len() != rows * n || rows == 0 {
+        // the shape errors (and the empty batch) as one call words them
+        return with_threads(threads, || {
+            critical_forces(lengths, stiffness, n, out, on_invalid, first_row)
+        })
+        .map_err(|error| RowError { row: None, error })?;
+    }
+    for (c, chunk) in out.chunks_mut(CHUNK_ROWS).enumerate() {
+        crate::cancel::check().map_err(|error| RowError { row: None, error })?;
+        let r0 = c * CHUNK_ROWS;
+        let (l, k) = (
+            &lengths[r0 * n..(r0 + chunk.len()) * n],
+            &stiffness[r0 * n..(r0 + chunk.len()) * n],
+        );
+        let len = chunk.len();
+        with_threads(threads, || {
+            critical_forces(l, k, n, chunk, on_invalid, first_row + r0)
+        })
+        .map_err(|error| RowError { row: None, error })??;
+        progress(len);
+    }
+    Ok(())
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn kernel_avx2(l: &[f64], k: &[f64], n: usize, out: &mut [f64], ok: &mut [bool]) {

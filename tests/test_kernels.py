@@ -1,0 +1,167 @@
+"""The batch kernel in SIMD lanes (n <= 16) and the lean long-chain sweep (n >= 17) through the
+public API: certified answers equal to a 50-digit mpmath reference to 1e-13 on hard chains
+(eight decades, near-mechanisms, passive joints), the same numbers on the baseline and the
+vector instruction sets, on 1 or N threads, in batches and single calls, the same errors for
+bad rows, and one core call per batch with progress reports and interruption."""
+
+import os
+import subprocess
+import sys
+
+import chainstiff as cs
+import numpy as np
+import pytest
+from chainstiff import _core
+from test_banded import mp_loads
+
+
+def hard_batch(rows, n, decades, seed):
+    """Chains over `decades` (lengths and stiffnesses), with passive bases, passive interior
+    joints, near-mechanisms (one k = 1e-9 max k) and uniform rows mixed in."""
+    rng = np.random.default_rng(seed)
+    h = decades / 2
+    L = 10.0 ** rng.uniform(-h, h, (rows, n))
+    K = 10.0 ** rng.uniform(-h, h, (rows, n))
+    K[::4, 0] = 0.0
+    for r in range(rows):
+        if r % 5 == 1 and n >= 3:
+            K[r, rng.integers(1, n)] = 0.0
+        if r % 5 == 2:
+            K[r, rng.integers(n)] = 1e-9 * K[r].max()
+        if r % 5 == 3:
+            L[r] = L[r, 0]
+            K[r, 1:] = K[r, 1]
+    return L, K
+
+
+@pytest.mark.parametrize("n,decades", [(2, 8.0), (3, 8.0), (4, 8.0), (10, 8.0), (16, 6.0)])
+def test_lanes_match_mpmath_on_hard_chains(n, decades):
+    L, K = hard_batch(40, n, decades, seed=n)
+    got = cs.critical_forces(L, K)
+    for r in range(len(L)):
+        if (K[r] == 0).sum() >= 2:  # a mechanism
+            assert got[r] == 0.0
+            continue
+        want = mp_loads(L[r], K[r], 1)[0]
+        assert got[r] == pytest.approx(want, rel=1e-13, abs=0), (r, L[r].tolist(), K[r].tolist())
+
+
+def test_two_links_with_a_passive_tip_joint():
+    # the load is kappa t = k1 L2 / (L1 (L1 + L2)); at these data the banded iteration alone
+    # was off by 7e-13
+    L = np.array([[11.900697047572129, 0.0003608980920267829], [2724.4502695322894, 0.0187425]])
+    K = np.array([[0.2350930066820817, 0.0], [5.820335428505519, 0.0]])
+    got = cs.critical_forces(L, K)
+    for r in range(2):
+        want = mp_loads(L[r], K[r], 1)[0]
+        assert got[r] == pytest.approx(want, rel=1e-14, abs=0)
+        assert cs.critical_force(cs.Chain(L[r], K[r])) == got[r]
+
+
+@pytest.mark.parametrize("n", [17, 24, 60])
+def test_lean_sweep_matches_mpmath(n):
+    L, K = hard_batch(8, n, 8.0, seed=100 + n)
+    for r in range(len(L)):
+        c = cs.Chain(L[r], K[r])
+        want = mp_loads(L[r], K[r], 1)[0] if (K[r] == 0).sum() < 2 else 0.0
+        got = cs.critical_force(c)
+        assert got == pytest.approx(want, rel=1e-13, abs=0), (r, L[r].tolist(), K[r].tolist())
+        assert got == cs.buckling_modes(c, "banded", count=1).critical_force
+
+
+def test_long_euler_column():
+    n = 200_000
+    c = cs.Chain.uniform(n, 1.0 / n, float(n), passive_base=True)
+    exact = 4.0 * n * n * np.sin(np.pi / (2 * n)) ** 2
+    assert cs.critical_force(c) == pytest.approx(exact, rel=1e-11)
+
+
+@pytest.mark.parametrize("n", [2, 4, 10, 16, 17, 30])
+def test_batch_equals_single_calls_and_modes(n):
+    L, K = hard_batch(60, n, 6.0, seed=7 * n)
+    got = cs.critical_forces(L, K)
+    for r in range(len(L)):
+        c = cs.Chain(L[r], K[r])
+        assert got[r] == cs.critical_force(c), r
+        assert got[r] == cs.critical_force(c, "banded"), r
+        assert got[r] == cs.buckling_modes(c, "banded", count=1).critical_force, r
+
+
+def test_one_and_many_threads_agree_bit_for_bit():
+    L, K = hard_batch(20_000, 10, 8.0, seed=3)
+    a = cs.critical_forces(L, K, threads=1)
+    b = cs.critical_forces(L, K, threads=2)
+    assert np.array_equal(a.view(np.int64), b.view(np.int64))
+
+
+_CHILD = """
+import sys, numpy as np
+from chainstiff import _core
+d = np.load(sys.argv[1])
+np.save(sys.argv[2], _core.critical_forces(d["L"], d["K"]))
+print(_core.simd_level())
+"""
+
+
+@pytest.mark.parametrize("n", [4, 10, 16])
+def test_baseline_path_gives_the_same_bits(tmp_path, n):
+    L, K = hard_batch(5000, n, 8.0, seed=11 * n)
+    np.savez(tmp_path / "in.npz", L=L, K=K)
+    env = dict(os.environ, CHAINSTIFF_SIMD="baseline")
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(tmp_path / "in.npz"), str(tmp_path / "out.npy")],
+        env=env, capture_output=True, text=True, check=True,
+    ).stdout.split()
+    assert out == ["baseline"]
+    base = np.load(tmp_path / "out.npy")
+    here = cs.critical_forces(L, K)
+    assert np.array_equal(base.view(np.int64), here.view(np.int64))
+
+
+def test_simd_level_names_an_instruction_set():
+    assert _core.simd_level() in ("baseline", "avx2", "avx512")
+
+
+def test_bad_rows_raise_the_error_of_a_single_chain():
+    L, K = hard_batch(50, 4, 2.0, seed=5)
+    K[3, 1] = -1.0
+    L[7, 2] = np.nan
+    K[9] = 0.0
+    L[12, 0] = 1e-101
+    with pytest.raises(cs.InvalidInputError) as e:
+        cs.critical_forces(L, K)
+    with pytest.raises(cs.InvalidInputError) as single:
+        cs.Chain(L[3], K[3])
+    assert str(e.value) == f"row 3: {single.value}"
+    out = cs.critical_forces(L, K, on_invalid="nan")
+    assert np.isnan(out[[3, 7, 9, 12]]).all()
+    assert np.isfinite(np.delete(out, [3, 7, 9, 12])).all()
+
+
+def test_one_core_call_reports_progress_and_keeps_results():
+    rows = 3 * 65536 + 123
+    L, K = hard_batch(rows, 4, 4.0, seed=9)
+    K[rows - 5, 2] = -1.0
+    seen = []
+    out = _core.critical_forces(L, K, None, "nan", progress=seen.append)
+    assert sum(seen) == rows and len(seen) == 4
+    assert np.isnan(out[rows - 5])
+    ref = np.concatenate([_core.critical_forces(L, K, None, "nan", s, s + 65536)
+                          for s in range(0, rows, 65536)])
+    assert np.array_equal(out.view(np.int64), ref.view(np.int64))
+    with pytest.raises(cs.InvalidInputError, match=f"row {rows - 5}: stiffness"):
+        _core.critical_forces(L, K, progress=seen.append)
+
+
+def test_an_exception_in_the_progress_callback_stops_the_batch():
+    rows = 2 * 65536 + 1
+    L, K = hard_batch(rows, 4, 2.0, seed=2)
+    calls = []
+
+    def boom(k):
+        calls.append(k)
+        raise RuntimeError("stop here")
+
+    with pytest.raises(RuntimeError, match="stop here"):
+        _core.critical_forces(L, K, progress=boom)
+    assert calls == [65536]
