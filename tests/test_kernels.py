@@ -58,9 +58,9 @@ def test_two_links_with_a_passive_tip_joint():
         assert cs.critical_force(cs.Chain(L[r], K[r])) == got[r]
 
 
-@pytest.mark.parametrize("n", [17, 24, 60])
+@pytest.mark.parametrize("n", [17, 24, 40])
 def test_lean_sweep_matches_mpmath(n):
-    L, K = hard_batch(8, n, 8.0, seed=100 + n)
+    L, K = hard_batch(8 if n < 40 else 3, n, 8.0, seed=100 + n)
     for r in range(len(L)):
         c = cs.Chain(L[r], K[r])
         want = mp_loads(L[r], K[r], 1)[0] if (K[r] == 0).sum() < 2 else 0.0

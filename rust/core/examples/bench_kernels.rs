@@ -28,20 +28,34 @@ fn chains(rows: usize, n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
     (l, k)
 }
 
+/// CPU time of this thread (s), from `/proc/thread-self/schedstat` (time on a CPU, ns), so
+/// that a shared machine's other load does not count; wall time where it is unavailable.
+fn cpu_now() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+}
+
+/// Minimum over `reps` runs of the thread's CPU time (wall time without schedstat).
 fn best(reps: usize, mut f: impl FnMut()) -> f64 {
     (0..reps)
         .map(|_| {
-            let t = Instant::now();
+            let (t, c) = (Instant::now(), cpu_now());
             f();
-            t.elapsed().as_secs_f64()
+            match (c, cpu_now()) {
+                (Some(a), Some(b)) => b - a,
+                _ => t.elapsed().as_secs_f64(),
+            }
         })
         .fold(f64::INFINITY, f64::min)
 }
 
 fn main() {
     let rows = 1_000_000;
-    println!("one thread, ns per chain (minimum of 5 runs)");
-    println!("{:>3} {:>10} {:>10} {:>10} {:>10}", "n", "banded", "baseline", "avx2", "avx512");
+    println!("one thread, CPU ns per chain (minimum of 5 runs)");
+    println!(
+        "{:>3} {:>10} {:>10} {:>10} {:>10}",
+        "n", "banded", "baseline", "avx2", "avx512"
+    );
     for n in [4usize, 10, 16] {
         let (l, k) = chains(rows, n, n as u64);
         let mut out = vec![0.0; rows];
@@ -80,7 +94,7 @@ fn main() {
         std::hint::black_box(validate(&l, &k).unwrap());
     });
     println!(
-        "n = 10^6, ns per link: banded {:.1}, lean {:.1}, validate {:.1}",
+        "n = 10^6, CPU ns per link: banded {:.1}, lean {:.1}, validate {:.1}",
         tb / n as f64 * 1e9,
         tl / n as f64 * 1e9,
         tv / n as f64 * 1e9

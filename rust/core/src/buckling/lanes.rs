@@ -282,6 +282,7 @@ fn kernel(lengths: &[f64], stiffness: &[f64], n: usize, out: &mut [f64], ok: &mu
     let rows = out.len();
     let mut l = [[1.0; W]; MAX_LINKS];
     let mut k = [[1.0; W]; MAX_LINKS];
+    let mut work = Work::<W>::new();
     for r0 in (0..rows).step_by(W) {
         let lanes = W.min(rows - r0);
         for j in 0..lanes {
@@ -297,7 +298,7 @@ fn kernel(lengths: &[f64], stiffness: &[f64], n: usize, out: &mut [f64], ok: &mu
                 k[i][j] = 1.0;
             }
         }
-        let (v, cert) = block(&l, &k, n);
+        let (v, cert) = block(&l, &k, n, &mut work);
         out[r0..r0 + lanes].copy_from_slice(&v[..lanes]);
         ok[r0..r0 + lanes].copy_from_slice(&cert[..lanes]);
     }
@@ -327,8 +328,34 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Option<f64> {
         l[i][0] = lengths[i];
         k[i][0] = stiffness[i];
     }
-    let (v, ok) = block::<1>(&l, &k, n);
+    let (v, ok) = block::<1>(&l, &k, n, &mut Work::new());
     ok[0].then_some(v[0])
+}
+
+/// Scratch of [`block`], reused from block to block (no re-initialisation of unused
+/// entries): the scaled sweep coefficients and the polynomials' coefficients.
+struct Work<const W: usize> {
+    a: [[f64; W]; MCOL],
+    b: [[f64; W]; MCOL],
+    t: [[f64; W]; MCOL],
+    qp: [[f64; W]; MAX_LINKS],
+    ep: [[f64; W]; MAX_LINKS],
+    vp: [[f64; W]; MAX_LINKS],
+    c: [[f64; W]; MAX_LINKS],
+}
+
+impl<const W: usize> Work<W> {
+    fn new() -> Self {
+        Work {
+            a: [[0.0; W]; MCOL],
+            b: [[0.0; W]; MCOL],
+            t: [[0.0; W]; MCOL],
+            qp: [[0.0; W]; MAX_LINKS],
+            ep: [[0.0; W]; MAX_LINKS],
+            vp: [[0.0; W]; MAX_LINKS],
+            c: [[0.0; W]; MAX_LINKS],
+        }
+    }
 }
 
 /// One block of `W` chains: the critical force of each lane and whether it is certified.
@@ -337,6 +364,7 @@ fn block<const W: usize>(
     l: &[[f64; W]; MAX_LINKS],
     k: &[[f64; W]; MAX_LINKS],
     n: usize,
+    work: &mut Work<W>,
 ) -> ([f64; W], [bool; W]) {
     let m = n - 1;
     let (lo, hi) = MAGNITUDE_RANGE;
@@ -359,9 +387,15 @@ fn block<const W: usize>(
     let valid = good;
 
     // 2. setup, as `Tgk::setup`, then scaled by the power of two sigma
-    let mut a = [[0.0; W]; MCOL];
-    let mut b = [[0.0; W]; MCOL];
-    let mut t = [[0.0; W]; MCOL];
+    let Work {
+        a,
+        b,
+        t,
+        qp,
+        ep,
+        vp,
+        c,
+    } = work;
     let mut kappa = [0.0; W];
     let mut elastic = [false; W];
     let mut total = [0.0; W];
@@ -431,9 +465,9 @@ fn block<const W: usize>(
     }
 
     // 3. coefficients of G(y), y = -x, by the sweep's recursion (like-signed updates)
-    let mut qp = [[0.0; W]; MAX_LINKS];
-    let mut ep = [[0.0; W]; MAX_LINKS];
-    let mut vp = [[0.0; W]; MAX_LINKS];
+    for d in 0..=m {
+        (qp[d], ep[d], vp[d]) = ([0.0; W], [0.0; W], [0.0; W]);
+    }
     qp[0] = [1.0; W];
     ep[0] = [1.0; W];
     for s in 0..m {
@@ -449,7 +483,6 @@ fn block<const W: usize>(
             }
         }
     }
-    let mut c = [[0.0; W]; MAX_LINKS];
     for d in 0..=m {
         for j in 0..W {
             c[d][j] = qp[d][j] + kappa[j] * vp[d][j];
@@ -460,11 +493,12 @@ fn block<const W: usize>(
     let deg = m as f64;
     let mut x = [0.0; W];
     for j in 0..W {
-        let g = -c[1][j] / c[0][j];
-        let r2 = if m >= 2 { 2.0 * c[2][j] / c[0][j] } else { 0.0 };
-        let h = g * g - r2;
-        let disc = ((deg - 1.0) * (deg * h - g * g)).max(0.0).sqrt();
-        x[j] = -deg / (g - disc);
+        // Laguerre's step with g = F'/F and h = g^2 - F''/F multiplied through by F (one
+        // division): F g = -c_1, F^2 h = c_1^2 - 2 c_2 c_0
+        let (f, fg) = (c[0][j], -c[1][j]);
+        let f2h = fg * fg - if m >= 2 { 2.0 * c[2][j] * f } else { 0.0 };
+        let disc = ((deg - 1.0) * (deg * f2h - fg * fg)).max(0.0).sqrt();
+        x[j] = -deg * f / (fg - disc);
     }
     for _ in 0..LAGUERRE_STEPS {
         let mut p = c[m];
@@ -479,11 +513,12 @@ fn block<const W: usize>(
             }
         }
         for j in 0..W {
-            let g = -p1[j] / p[j];
-            let h = g * g - 2.0 * p2[j] / p[j];
-            let disc = ((deg - 1.0) * (deg * h - g * g)).max(0.0).sqrt();
-            // towards the nearer root (the larger denominator): converged lanes stay put
-            let step = -deg / (g + disc.copysign(g));
+            // as above at x: F g = -p', F^2 h = p'^2 - 2 p p''; towards the nearer root (the
+            // larger denominator), so converged lanes stay put
+            let (f, fg) = (p[j], -p1[j]);
+            let f2h = fg * fg - 2.0 * p2[j] * f;
+            let disc = ((deg - 1.0) * (deg * f2h - fg * fg)).max(0.0).sqrt();
+            let step = -deg * f / (fg + disc.copysign(fg));
             // p == 0: x is the root (the step is 0/0)
             x[j] += if p[j] == 0.0 { 0.0 } else { step };
         }

@@ -224,11 +224,8 @@ impl Sweep {
                     return None;
                 }
                 let f = pow2_inv(mx);
-                for v in [
-                    &mut q, &mut e, &mut dq, &mut de, &mut d2q, &mut d2e, &mut u, &mut du, &mut d2u,
-                ] {
-                    *v *= f;
-                }
+                (q, e, dq, de, d2q, d2e) = (q * f, e * f, dq * f, de * f, d2q * f, d2e * f);
+                (u, du, d2u) = (u * f, du * f, d2u * f);
             }
         }
         let k = self.kappa;
@@ -266,11 +263,8 @@ impl Sweep {
                     return None;
                 }
                 let f = pow2_inv(mx);
-                for v in [
-                    &mut q, &mut e, &mut dq, &mut de, &mut d2q, &mut d2e, &mut u, &mut du, &mut d2u,
-                ] {
-                    *v *= f;
-                }
+                (q, e, dq, de, d2q, d2e) = (q * f, e * f, dq * f, de * f, d2q * f, d2e * f);
+                (u, du, d2u) = (u * f, du * f, d2u * f);
             }
         }
         if small {
@@ -309,17 +303,21 @@ impl Sweep {
                 small |= tiny(en) | tiny(qn) | tiny(fn_) | tiny(gn);
                 (qa, ea_, qb, eb_) = (qn, en, gn, fn_);
             }
-            for (q, e, u) in [(&mut qa, &mut ea_, &mut ua), (&mut qb, &mut eb_, &mut ub)] {
-                let mx = q.abs().max(e.abs());
-                if !(mx < BIG && mx > SMALL) {
-                    if !mx.is_finite() {
-                        return None;
-                    }
-                    let f = pow2_inv(mx);
-                    *q *= f;
-                    *e *= f;
-                    *u *= f;
+            let mx = qa.abs().max(ea_.abs());
+            if !(mx < BIG && mx > SMALL) {
+                if !mx.is_finite() {
+                    return None;
                 }
+                let f = pow2_inv(mx);
+                (qa, ea_, ua) = (qa * f, ea_ * f, ua * f);
+            }
+            let mx = qb.abs().max(eb_.abs());
+            if !(mx < BIG && mx > SMALL) {
+                if !mx.is_finite() {
+                    return None;
+                }
+                let f = pow2_inv(mx);
+                (qb, eb_, ub) = (qb * f, eb_ * f, ub * f);
             }
         }
         if small {
