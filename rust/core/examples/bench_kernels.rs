@@ -91,7 +91,7 @@ fn main() {
         std::hint::black_box(lean::critical_force(&l, &k).unwrap());
     });
     let tv = best(5, || {
-        std::hint::black_box(validate(&l, &k).unwrap());
+        std::hint::black_box(validate(std::hint::black_box(&l), &k)).unwrap();
     });
     println!(
         "n = 10^6, CPU ns per link: banded {:.1}, lean {:.1}, validate {:.1}",
