@@ -38,12 +38,22 @@ def batch(rows, n, seed=0):
     return L, K
 
 
+def best_cpu(f, repeat=5):
+    t = []
+    for _ in range(repeat):
+        t0 = time.process_time()
+        f()
+        t.append(time.process_time() - t0)
+    return min(t)
+
+
 def batch_times(rows, n, repeat):
     L, K = batch(rows, n)
     pub = best(lambda: cs.critical_forces(L, K), repeat)
     one = best(lambda: _core.critical_forces(L, K), repeat)
     one1 = best(lambda: _core.critical_forces(L, K, 1), max(2, repeat // 2))
-    return pub, one, one1
+    cpu1 = best_cpu(lambda: _core.critical_forces(L, K, 1), max(2, repeat // 2))
+    return pub, one, one1, cpu1
 
 
 _CHILD = """
@@ -72,25 +82,27 @@ def main():
     print(f"load average before: {os.getloadavg()}   cores: {os.cpu_count()}   "
           f"SIMD path: {_core.simd_level()}")
     rows = 10**6
-    print(f"\n10^6 chains (public API = cs.critical_forces; one call = _core.critical_forces on the"
-          f" whole batch, no Python chunking), ms; targets n=4: 20, n=10: 50")
-    print(f"{'n':>3} {'public':>9} {'one call':>9} {'1 thread':>9} {'baseline':>9} "
+    print("\n10^6 chains (public API = cs.critical_forces; one call = _core.critical_forces on the"
+          " whole batch, no Python chunking), wall ms; cpu = process CPU ms of the one-thread"
+          " run; targets n=4: 20, n=10: 50")
+    print(f"{'n':>3} {'public':>9} {'one call':>9} {'1 thread':>9} {'cpu':>8} {'baseline':>9} "
           f"{'ref (scaled)':>13} {'ns/chain':>9} {'load':>6}")
-    for n, target in ((4, 20), (10, 50)):
-        pub, one, one1 = batch_times(rows, n, 7)
+    for n in (4, 10):
+        pub, one, one1, cpu1 = batch_times(rows, n, 7)
         lvl, base = baseline_time(rows, n, 5)
         tr = float("nan")
         if ref is not None:
             sub = 20_000
             L, K = batch(sub, n)
             tr = best(lambda: ref.critical_forces(L, K), 1) * rows / sub
-        print(f"{n:>3} {pub * 1e3:9.2f} {one * 1e3:9.2f} {one1 * 1e3:9.2f} {base * 1e3:9.2f}"
+        print(f"{n:>3} {pub * 1e3:9.2f} {one * 1e3:9.2f} {one1 * 1e3:9.2f} {cpu1 * 1e3:8.2f}"
+              f" {base * 1e3:9.2f}"
               f" ({lvl}) {tr * 1e3:9.0f} {one / rows * 1e9:9.2f} {os.getloadavg()[0]:6.2f}")
 
     print("\none chain of 10^6 links: cs.Chain(L, K) (validation) + cs.critical_force, ms;"
           " target 35")
-    print(f"{'chain':>14} {'build':>8} {'solve':>8} {'total':>8} {'ns/link':>8} {'rel. err':>9}"
-          f" {'load':>6}")
+    print(f"{'chain':>14} {'build':>8} {'solve':>8} {'total':>8} {'cpu':>8} {'ns/link':>8}"
+          f" {'rel. err':>9} {'load':>6}")
     n = 10**6
     Lu = np.full(n, 1.0 / n)
     Ku = np.full(n, float(n))
@@ -104,16 +116,19 @@ def main():
         c = cs.Chain(L, K)
         ts = best(lambda: cs.critical_force(c), 5)
         tt = best(lambda: cs.critical_force(cs.Chain(L, K)), 5)
+        tc = best_cpu(lambda: cs.critical_force(cs.Chain(L, K)), 5)
         p = cs.critical_force(c)
         err = f"{abs(p - exact) / exact:9.1e}" if name == "Euler column" else f"{'-':>9}"
-        print(f"{name:>14} {tb * 1e3:8.2f} {ts * 1e3:8.2f} {tt * 1e3:8.2f} {tt / n * 1e9:8.2f}"
+        print(f"{name:>14} {tb * 1e3:8.2f} {ts * 1e3:8.2f} {tt * 1e3:8.2f} {tc * 1e3:8.2f}"
+              f" {tt / n * 1e9:8.2f}"
               f" {err} {os.getloadavg()[0]:6.2f}")
 
     print("\na single small call, cs.critical_force(cs.Chain.uniform(4)) in a loop; target 0.62 us")
     c = cs.Chain.uniform(4)
     reps = 200_000
     t = best(lambda: [cs.critical_force(c) for _ in range(reps)], 5) / reps
-    line = f"ours: {t * 1e6:.3f} us/call"
+    tc = best_cpu(lambda: [cs.critical_force(c) for _ in range(reps)], 5) / reps
+    line = f"ours: {t * 1e6:.3f} us/call wall, {tc * 1e6:.3f} us/call CPU"
     if ref is not None:
         r = 2000
         tr1 = best(lambda: [ref.critical_force(c) for _ in range(r)], 3) / r
