@@ -227,6 +227,7 @@ fn batch_is_the_same_on_one_and_many_threads() {
 #[test]
 fn lean_matches_banded() {
     let mut taken = 0;
+    let mut worst = 0.0f64;
     let mut total = 0;
     for (i, &n) in [17usize, 18, 25, 40, 64, 200, 1000, 5000]
         .iter()
@@ -252,6 +253,7 @@ fn lean_matches_banded() {
                     "n={n} decades={decades} row {r}: {got} vs {want}"
                 );
                 assert!(banded_certifies(lr, kr, got, delta), "n={n} row {r}");
+                worst = worst.max(rel(got, want));
                 // the public path gives the same number
                 let c = chainstiff_core::Chain::new(lr.to_vec(), kr.to_vec(), None).unwrap();
                 let p = buckling::critical_force(&c, buckling::Method::Auto).unwrap();
@@ -259,7 +261,7 @@ fn lean_matches_banded() {
             }
         }
     }
-    println!("lean certified {taken} of {total}");
+    println!("lean certified {taken} of {total}, worst {worst:.1e}");
     assert!(
         taken as f64 >= 0.95 * total as f64,
         "lean took only {taken} of {total}"
