@@ -82,6 +82,32 @@ fn main() {
         }
         println!("{line}");
     }
+    // one small chain at a time (what a single `critical_force` call costs in the core)
+    let (l4, k4) = ([1.0; 4], [1.0; 4]);
+    let reps = 200_000;
+    let t_old = best(5, || {
+        for _ in 0..reps {
+            std::hint::black_box(
+                Banded::new()
+                    .loads(std::hint::black_box(&l4), &k4, 1)
+                    .unwrap(),
+            );
+        }
+    });
+    let t_new = best(5, || {
+        for _ in 0..reps {
+            std::hint::black_box(
+                Banded::new()
+                    .critical_force(std::hint::black_box(&l4), &k4)
+                    .unwrap(),
+            );
+        }
+    });
+    println!(
+        "single n = 4 chain, CPU ns per call: banded iteration {:.1}, critical_force now {:.1}",
+        t_old / reps as f64 * 1e9,
+        t_new / reps as f64 * 1e9
+    );
     let n = 1_000_000;
     let (l, k) = chains(1, n, 99);
     let tb = best(3, || {
