@@ -1,6 +1,6 @@
 //! Bindings of straight-chain buckling: convert, release the GIL, map errors.
 
-use chainstiff_core::buckling::{self, Method, Mode, OnInvalid, RowError};
+use chainstiff_core::buckling::{self, lanes, Method, Mode, OnInvalid, RowError};
 use chainstiff_core::Error;
 use numpy::{PyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
@@ -192,7 +192,15 @@ fn critical_forces<'py>(
     Ok(arr)
 }
 
+/// The instruction set of the batch kernel (``"baseline"``, ``"avx2"``, ``"avx512"``; the
+/// environment variable ``CHAINSTIFF_SIMD=baseline`` forces the baseline).
+#[pyfunction]
+fn simd_level() -> &'static str {
+    lanes::isa().name()
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(simd_level, m)?)?;
     m.add_function(wrap_pyfunction!(critical_force, m)?)?;
     m.add_function(wrap_pyfunction!(buckling_modes, m)?)?;
     m.add_function(wrap_pyfunction!(critical_forces, m)?)?;

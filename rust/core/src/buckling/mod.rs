@@ -19,6 +19,8 @@ pub mod banded;
 pub mod batch;
 pub mod bidiagonal;
 pub mod dense;
+pub mod lanes;
+pub mod lean;
 pub mod loads;
 pub mod paper;
 pub mod pencil;
