@@ -20,7 +20,7 @@ attributes, or a tuple ``(lengths, stiffness)`` / ``(lengths, stiffness, initial
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -1116,6 +1116,13 @@ def _curve_stiffness(c: _Chain, q: np.ndarray, F: np.ndarray, label: str) -> flo
     return float(_kkt_stiffness(H, J)[0, 0])
 
 
+#: largest continuation substep and smallest substep before a jump (times sum L)
+_HMAX = 0.01
+_HMIN = 1e-5
+#: step of the central differences of the fall rate of the stiffness (times sum L)
+_RATE_H = 1e-4
+
+
 @dataclass
 class _State:
     q: np.ndarray
@@ -1126,61 +1133,270 @@ class _State:
         return _State(self.q.copy(), self.F.copy(), self.d)
 
 
-def _quasi_buckling(dx: np.ndarray, stiff: np.ndarray, stable: np.ndarray, angles: np.ndarray,
-                    labels: Sequence[str], axial: np.ndarray, window: float,
-                    breaks: Sequence[int]) -> List[Event]:
-    """Stable stretches where the stiffness falls by >= 5x within ``window`` of dx."""
-    m = dx.shape[0]
-    brk = set(int(b) for b in breaks)
-    flag = np.zeros(m, dtype=bool)
-    flag_ok = np.asarray(stable, dtype=bool) & np.isfinite(stiff)
-    for b in brk:
-        if 0 <= b < m:
-            flag_ok[b] = False
-    for i in range(m):
-        si = stiff[i]
-        if not (stable[i] and np.isfinite(si) and si > 0):
-            continue
-        j = i + 1
-        while j < m and dx[j] - dx[i] <= window + 1e-12:
-            if j in brk or not (stable[j] and np.isfinite(stiff[j])):
-                break
-            if stiff[j] <= si / 5.0:
-                flag[i:j + 1] = True
-            j += 1
-    events: List[Event] = []
-    i = 0
-    while i < m:
-        if not flag[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < m and flag[j + 1] and (j + 1) not in brk:
-            j += 1
-        # steepest fall within [i, j]
-        if j > i:
-            slopes = np.diff(stiff[i:j + 1]) / np.diff(dx[i:j + 1])
-            s = i + int(np.argmin(slopes)) + 1
+def _tangent(c: _Chain, q: np.ndarray, F: np.ndarray) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """``(dq/dtarget (n, 2), dF/dtarget (2, 2))`` from ``M [dq; dF] = [0; I]``; None when the
+    KKT matrix ``M`` is (numerically) singular."""
+    n = c.n
+    H, J = _hessian(c, q, F)
+    M = _kkt_matrix(H, J)
+    s = np.linalg.svd(M, compute_uv=False)
+    if not (np.all(np.isfinite(s)) and s[0] > 0) or s[-1] <= 1e-13 * s[0]:
+        return None
+    rhs = np.zeros((n + 2, 2))
+    rhs[n:, :] = np.eye(2)
+    x = np.linalg.solve(M, rhs)
+    return x[:n], x[n:]
+
+
+def _predict(c: _Chain, q: np.ndarray, F: np.ndarray,
+             dt: np.ndarray) -> Tuple[np.ndarray, np.ndarray, float]:
+    tg = _tangent(c, q, F)
+    if tg is None:
+        return q.copy(), F.copy(), 0.0
+    dq = tg[0] @ dt
+    return q + dq, F + tg[1] @ dt, float(np.max(np.abs(dq)))
+
+
+def _trace_targets(c: _Chain, q: np.ndarray, F: np.ndarray, t0: np.ndarray, t1: np.ndarray,
+                   hmax: Optional[float] = None,
+                   hmin: Optional[float] = None) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """Continuation of the equilibrium ``(q, F)`` at the tip target ``t0`` along the straight
+    path to ``t1``: tangent predictor, Newton corrector, a step accepted when the corrector
+    stays near the prediction (``max |q - q_pred| <= 0.1 + 2 |dq_pred|``), steps halved down to
+    ``hmin``.  None when the branch cannot be followed (it ends at a fold)."""
+    sumL = float(np.sum(c.L))
+    hmax = 0.01 * sumL if hmax is None else hmax
+    hmin = 1e-9 * sumL if hmin is None else hmin
+    q, F = np.array(q, dtype=float), np.array(F, dtype=float)
+    dist = float(np.linalg.norm(t1 - t0))
+    if dist == 0.0:
+        return q, F
+    s, h, smin = 0.0, min(hmax / dist, 1.0), hmin / dist
+    while s < 1.0:
+        sn = min(s + h, 1.0)
+        ta, tb = t0 + (t1 - t0) * s, t0 + (t1 - t0) * sn
+        qp, Fp, tmax = _predict(c, q, F, tb - ta)
+        qn, Fn, ok = _kkt_newton(c, tb, qp, Fp, maxit=30)
+        if ok and float(np.max(np.abs(qn - qp))) <= 0.1 + 2.0 * tmax:
+            q, F, s = qn, Fn, sn
+            h = min(2.0 * h, hmax / dist)
+        elif h > smin:
+            h *= 0.5
         else:
-            s = i
-        # before / after: half a window either side of the steepest fall, within the stretch
-        lo, hi = i, j
-        while lo > 0 and flag_ok[lo - 1] and dx[s] - dx[lo - 1] <= 0.5 * window + 1e-12:
-            lo -= 1
-        while lo < s and dx[s] - dx[lo] > 0.5 * window + 1e-12:
-            lo += 1
-        while hi + 1 < m and flag_ok[hi + 1] and dx[hi + 1] - dx[s] <= 0.5 * window + 1e-12:
-            hi += 1
-        while hi > s and dx[hi] - dx[s] > 0.5 * window + 1e-12:
-            hi -= 1
-        events.append(Event(
-            kind="quasi-buckling", index=int(s), dx=float(dx[s]), axial_load=float(axial[s]),
-            stiffness_before=float(stiff[lo]), stiffness_after=float(stiff[hi]),
-            angles_before=angles[lo], angles_after=angles[hi],
-            label_before=labels[lo], label_after=labels[hi],
-        ))
-        i = j + 1
+            return None
+    return q, F
+
+
+def _trace(c: _Chain, q: np.ndarray, F: np.ndarray, d0: float, d1: float,
+           dy: float) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """The branch through ``(q, F)`` at deflection ``d0``, followed to ``d1`` (fixed ``dy``)."""
+    return _trace_targets(c, q, F, _target(c, d0, dy), _target(c, d1, dy))
+
+
+# -- straight chains (q0[1:] == 0, rotated by alpha = q0[0] or not) ----------------------------
+
+
+def _is_straight_chain(c: _Chain) -> bool:
+    """Every relative angle after the first is zero, and a push along -x shortens the chain."""
+    return bool(np.all(c.q0[1:] == 0.0) and math.cos(float(c.q0[0])) > 0.0)
+
+
+def _straight_seed(c: _Chain, mode: Mode, side: float, d: float) -> Tuple[np.ndarray, np.ndarray]:
+    """The post-buckling state on side ``side`` of ``mode`` at deflection ``d``, to leading
+    order: the tip moves ``d cos(alpha)`` along the chain axis, which costs the amplitude
+    ``a = sqrt(2 d cos(alpha) / sum_s L_s theta_s^2)``; the tip force is ``P`` along the axis
+    (towards the base) plus the mode's transverse reaction."""
+    alpha = float(c.q0[0])
+    th = np.cumsum(mode.angles)
+    a = side * math.sqrt(2.0 * max(d * math.cos(alpha), 0.0) / max(float(np.dot(c.L, th * th)), 1e-300))
+    rot = np.array([[math.cos(alpha), -math.sin(alpha)], [math.sin(alpha), math.cos(alpha)]])
+    return c.q0 + a * np.asarray(mode.angles), rot @ np.array([-mode.load, a * mode.transverse_reaction])
+
+
+def _initial_slope(c: _Chain, mode: Mode, side: float) -> float:
+    """``d axial_load / d dx`` of the post-buckling branch as dx -> 0+.
+
+    Unrotated: the load is a smooth function of dx; the slope is the cubic through the KKT
+    stiffness at ``dx = h, 2h, 3h, 4h`` (``h = 5e-4 sum L``) evaluated at 0,
+    ``4 k(h) - 6 k(2h) + 4 k(3h) - k(4h)``.  Rotated: the load moves like ``sqrt(dx)`` (the
+    oblique push breaks the symmetry of the bifurcation) and the slope is infinite, with the
+    sign of ``P(h) - P_c cos(alpha)``.
+    """
+    sumL = float(np.sum(c.L))
+    h = 5e-4 * sumL
+    q, F = _straight_seed(c, mode, side, h)
+    q, F, ok = _kkt_newton(c, _target(c, h, 0.0), q, F)
+    if not ok:
+        return float("nan")
+    states = [(q, F)]
+    for j in (2, 3, 4):
+        nxt = _trace(c, states[-1][0], states[-1][1], (j - 1) * h, j * h, 0.0)
+        if nxt is None:
+            return float("nan")
+        states.append(nxt)
+    if c.q0[0] != 0.0:
+        dp = -states[0][1][0] - mode.load * math.cos(float(c.q0[0]))
+        return float(np.sign(dp) * np.inf) if dp != 0 else float("nan")
+    k = [_curve_stiffness(c, qq, FF, "") for qq, FF in states]
+    return float(4.0 * k[0] - 6.0 * k[1] + 4.0 * k[2] - k[3])
+
+
+def _bifurcation_event(c: _Chain, mode: Mode, side: float, index: int,
+                       q_after: np.ndarray) -> Event:
+    """At dx = 0 with ``axial_load = P_c cos(alpha)`` (the critical force along the axis)."""
+    return Event(
+        kind="bifurcation", index=int(index), dx=0.0,
+        axial_load=float(mode.load * math.cos(float(c.q0[0]))),
+        stiffness_before=float("inf"), stiffness_after=_initial_slope(c, mode, side),
+        angles_before=c.q0.copy(), angles_after=np.array(q_after),
+        label_before="straight", label_after=_equilibrium_label(c, q_after))
+
+
+# -- events on the continuous stable branch ---------------------------------------------------
+
+
+@dataclass
+class _Node:
+    d: float
+    q: np.ndarray
+    F: np.ndarray
+    k: float
+    label: str
+
+
+def _node(c: _Chain, d: float, q: np.ndarray, F: np.ndarray) -> _Node:
+    lab = _equilibrium_label(c, q)
+    return _Node(float(d), np.array(q), np.array(F), _curve_stiffness(c, q, F, lab), lab)
+
+
+def _event_at(kind: str, at: _Node, before: _Node, after: _Node) -> Event:
+    return Event(kind=kind, index=0, dx=float(at.d), axial_load=float(-at.F[0]),
+                 stiffness_before=float(before.k), stiffness_after=float(after.k),
+                 angles_before=before.q, angles_after=after.q,
+                 label_before=before.label, label_after=after.label)
+
+
+def _segment_events(c: _Chain, pts: List[_Node], dy: float, ratio: float,
+                    window: float) -> List[Event]:
+    """Limit points and knees of one stable branch sampled at ``pts`` (increasing ``d``).
+
+    The branch between samples is the continuation from the nearest sample, kept only where it
+    is a strict minimum; evaluations are clamped to the sampled range ``[lo, hi]``.
+    """
+    sumL = float(np.sum(c.L))
+    h, tol, w = _RATE_H * sumL, 1e-10 * sumL, window
+    lo, hi = pts[0].d, pts[-1].d
+    ds = np.array([p.d for p in pts])
+    cache: dict = {}
+
+    def at(d: float) -> Optional[_Node]:
+        d = min(max(d, lo), hi)
+        if d in cache:
+            return cache[d]
+        p = pts[int(np.argmin(np.abs(ds - d)))]
+        res = _trace(c, p.q, p.F, p.d, d, dy)
+        out = None
+        if res is not None and _classify(c, res[0], res[1])[0] == "min":
+            out = _node(c, d, res[0], res[1])
+        cache[d] = out
+        return out
+
+    def k_of(d: float) -> float:
+        p = at(d)
+        return float("nan") if p is None else p.k
+
+    events: List[Event] = []
+    # limit points: k_t changes sign from + to -; bisection on the sign of k_t
+    for a, b in zip(pts, pts[1:]):
+        if np.isfinite(a.k) and np.isfinite(b.k) and a.k > 0.0 >= b.k:
+            x0, x1 = a.d, b.d
+            while x1 - x0 > tol:
+                xm = 0.5 * (x0 + x1)
+                km = k_of(xm)
+                if km > 0.0:
+                    x0 = xm
+                else:
+                    x1 = xm
+            d = 0.5 * (x0 + x1)
+            p, pb, pa = at(d), at(d - 0.5 * w), at(d + 0.5 * w)
+            if p is not None and pb is not None and pa is not None:
+                events.append(_event_at("limit-point", p, pb, pa))
+
+    # knees: interior local maxima of the fall rate s = -dk_t/d(dx)
+    def rate(d: float) -> float:
+        a, b = max(d - h, lo), min(d + h, hi)
+        if b - a < h:
+            return float("nan")
+        return -(k_of(b) - k_of(a)) / (b - a)
+
+    s = [rate(p.d) for p in pts]
+    m = len(pts)
+    knees: List[float] = []
+    golden = 0.5 * (math.sqrt(5.0) - 1.0)
+    for i in range(m):
+        si = s[i]
+        sl = s[i - 1] if i > 0 else -np.inf
+        sr = s[i + 1] if i + 1 < m else -np.inf
+        if not (np.isfinite(si) and si > 0.0) or np.isnan(sl) or np.isnan(sr):
+            continue
+        if not (si >= sl and si > sr):
+            continue
+        # the sampled candidate already shows at least half the collapse
+        kb, ka = k_of(pts[i].d - 0.5 * w), k_of(pts[i].d + 0.5 * w)
+        if np.isnan(kb) or np.isnan(ka) or kb < 0.5 * ratio * ka:
+            continue
+
+        def neg_rate(x: float) -> float:
+            v = rate(x)
+            return -v if np.isfinite(v) else np.inf
+
+        # maximum of the rate between the neighbouring samples (golden-section search)
+        a, b = pts[max(i - 1, 0)].d, pts[min(i + 1, m - 1)].d
+        x1, x2 = b - golden * (b - a), a + golden * (b - a)
+        f1, f2 = neg_rate(x1), neg_rate(x2)
+        while b - a > tol:
+            if f1 <= f2:
+                b, x2, f2 = x2, x1, f1
+                x1 = b - golden * (b - a)
+                f1 = neg_rate(x1)
+            else:
+                a, x1, f1 = x1, x2, f2
+                x2 = a + golden * (b - a)
+                f2 = neg_rate(x2)
+        dstar = 0.5 * (a + b)
+        if dstar - lo <= 2.0 * h or hi - dstar <= 2.0 * h:
+            continue  # a fall fastest at the branch's end is no knee
+        if any(abs(kd - dstar) <= 1e3 * tol for kd in knees):
+            continue
+        p, pb, pa = at(dstar), at(dstar - 0.5 * w), at(dstar + 0.5 * w)
+        if p is None or pb is None or pa is None:
+            continue
+        if p.k > 0.0 and pa.k > 0.0 and pb.k >= ratio * pa.k:
+            knees.append(dstar)
+            events.append(_event_at("quasi-buckling", p, pb, pa))
     return events
+
+
+def _branch_events(c: _Chain, nodes: List[Tuple[int, _Node]], dxs: np.ndarray, dy: float,
+                   ratio: float, window: float) -> List[Event]:
+    """Events of every followed stable segment ``(segment, node)``; ``index`` is the first
+    sample at or after the event."""
+    sumL = float(np.sum(c.L))
+    out: List[Event] = []
+    for seg in sorted(set(s for s, _ in nodes)):
+        pts = sorted((p for s, p in nodes if s == seg and p.label != "straight"
+                      and np.isfinite(p.k)), key=lambda p: p.d)
+        uniq: List[_Node] = []
+        for p in pts:
+            if not uniq or p.d - uniq[-1].d > 1e-15 * sumL:
+                uniq.append(p)
+        if len(uniq) >= 2:
+            out.extend(_segment_events(c, uniq, dy, ratio, window * sumL))
+    placed = []
+    for e in out:
+        later = np.nonzero(dxs >= e.dx - 1e-12 * sumL)[0]
+        placed.append(replace(e, index=int(later[0]) if later.size else len(dxs) - 1))
+    return placed
 
 
 def _pick_lowest(c: _Chain, results: List[Tuple[np.ndarray, np.ndarray]]) -> Tuple[np.ndarray, np.ndarray]:
@@ -1198,27 +1414,26 @@ def _jump_event_kind(branch_continues: bool) -> str:
     return "buckling" if branch_continues else "snap"
 
 
-def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
+def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float, ratio: float, window: float):
     n = c.n
     sumL = float(np.sum(c.L))
-    hmax = 0.01 * sumL
-    hmin = 1e-5 * sumL
-    straight0 = bool(np.all(c.q0 == 0.0))
+    hmax = _HMAX * sumL
+    hmin = _HMIN * sumL
+    straight0 = _is_straight_chain(c)
     st = _State(c.q0.copy(), np.zeros(2), 0.0)
     cur_dy = 0.0
     events: List[Event] = []
     rows = []
-    mode1 = None
+    nodes: List[Tuple[int, _Node]] = []
+    seg = 0
+    mode1: Optional[Mode] = None
 
     def is_straight(s: _State) -> bool:
-        return straight0 and float(np.max(np.abs(s.q))) <= 1e-12
-
-    def target_of(d: float, ddy: float) -> np.ndarray:
-        return _target(c, d, ddy)
+        return straight0 and float(np.max(np.abs(s.q - c.q0))) <= 1e-12
 
     def jump(prev: _State, d: float, ddy: float) -> Optional[_State]:
-        tgt = target_of(d, ddy)
-        kind, w0, v = _classify(c, prev.q, prev.F)
+        tgt = _target(c, d, ddy)
+        _kind, _w0, v = _classify(c, prev.q, prev.F)
         results = []
         starts = []
         if np.any(v != 0):
@@ -1237,138 +1452,185 @@ def _follow_stable(c: _Chain, dxs: np.ndarray, dy: float):
             return None
         return _State(*_pick_lowest(c, results), d)
 
+    def last_stable(good: _State, bad: float, ddy: float) -> _State:
+        """Bisection for the last deflection in ``[good.d, bad]`` at which the followed branch
+        (continued from ``good``) is still a strict minimum, to 1e-12 sum L."""
+        for _ in range(80):
+            if bad - good.d <= 1e-12 * sumL:
+                break
+            mid = 0.5 * (good.d + bad)
+            res = _trace(c, good.q, good.F, good.d, mid, ddy)
+            if res is not None and _classify(c, res[0], res[1])[0] == "min":
+                good = _State(res[0], res[1], mid)
+            else:
+                bad = mid
+        return good
+
     def step_to(d: float, ddy: float, index: int) -> None:
-        nonlocal st, mode1, cur_dy
+        nonlocal st, mode1, cur_dy, seg
         while True:
             if abs(d - st.d) <= 1e-15 and abs(ddy - cur_dy) <= 1e-15:
                 return
             h_full = d - st.d
+            hy = ddy - cur_dy
             frac = 1.0
-            if abs(h_full) > hmax or abs(ddy - cur_dy) > hmax:
-                frac = hmax / max(abs(h_full), abs(ddy - cur_dy))
+            if abs(h_full) > hmax or abs(hy) > hmax:
+                frac = hmax / max(abs(h_full), abs(hy))
             while True:
                 dn = st.d + frac * h_full
-                dyn = cur_dy + frac * (ddy - cur_dy)
-                tgt = target_of(dn, dyn)
+                dyn = cur_dy + frac * hy
+                tgt = _target(c, dn, dyn)
                 if is_straight(st):
-                    # the straight chain cannot shorten: leave it along the first mode
+                    # a straight chain cannot shorten: it leaves along its lowest mode, on
+                    # the + side unless that side gives no stable state
                     if mode1 is None:
                         mode1 = buckling_modes(c, count=1).modes[0]
-                    qm = mode1.angles
-                    th = np.cumsum(qm)
-                    mu = math.sqrt(2.0 * max(dn, 1e-300) / float(np.dot(c.L, th * th))) if dn > 0 else 0.0
-                    qg = mu * qm
-                    Fg = np.array([-mode1.load, mu * mode1.transverse_reaction])
-                    qn, Fn, ok = _kkt_newton(c, tgt, qg, Fg)
-                    new = _State(qn, Fn, dn) if ok else None
-                    if new is None or _classify(c, qn, Fn)[0] != "min":
-                        res = _constrained_min(c, tgt, qg if dn > 0 else qm * 1e-3)
-                        new = _State(res[0], res[1], dn) if res is not None else new
+                    new, side = None, 1.0
+                    for sg in (1.0, -1.0):
+                        qg, Fg = _straight_seed(c, mode1, sg, dn)
+                        qn, Fn, ok = _kkt_newton(c, tgt, qg, Fg)
+                        cand = (qn, Fn) if ok and _classify(c, qn, Fn)[0] == "min" else None
+                        if cand is None and dn > 0:
+                            cand = _constrained_min(c, tgt, qg)
+                        if cand is not None:
+                            new, side = _State(cand[0], cand[1], dn), sg
+                            break
                     if new is None:
                         raise ConvergenceError(f"could not leave the straight shape at dx={dn}")
                     if not is_straight(new):
-                        la = _equilibrium_label(c, new.q)
-                        events.append(Event(
-                            kind="bifurcation", index=index, dx=float(dxs[index]),
-                            axial_load=float(mode1.load), stiffness_before=float("inf"),
-                            stiffness_after=_curve_stiffness(c, new.q, new.F, la),
-                            angles_before=st.q, angles_after=new.q,
-                            label_before="straight", label_after=la))
+                        events.append(_bifurcation_event(c, mode1, side, index, new.q))
+                        seg += 1
                     st, cur_dy = new, dyn
                     break
-                # predictor from the KKT tangent
-                H, J = _hessian(c, st.q, st.F)
-                dt = tgt - target_of(st.d, cur_dy)
-                tang = _solve(_kkt_matrix(H, J), np.concatenate([np.zeros(n), dt]))
-                qp = st.q + tang[:n]
-                Fp = st.F + tang[n:]
+                qp, Fp, tmax = _predict(c, st.q, st.F, tgt - _target(c, st.d, cur_dy))
                 qn, Fn, ok = _kkt_newton(c, tgt, qp, Fp, maxit=30)
-                good = ok and float(np.max(np.abs(qn - qp))) <= 0.1 + 2.0 * float(np.max(np.abs(tang[:n])))
-                branch_continues = good
-                if good:
-                    kind = _classify(c, qn, Fn)[0]
-                    good = kind == "min"
-                if good:
+                branch_continues = ok and float(np.max(np.abs(qn - qp))) <= 0.1 + 2.0 * tmax
+                if branch_continues and _classify(c, qn, Fn)[0] == "min":
                     st, cur_dy = _State(qn, Fn, dn), dyn
                     break
-                if abs(frac * h_full) > hmin or abs(frac * (ddy - cur_dy)) > hmin:
+                if abs(frac * h_full) > hmin or abs(frac * hy) > hmin:
                     frac *= 0.5
                     continue
-                # stability lost (fold or bifurcation) within hmin: jump to the nearby stable state
+                # stability lost within hmin: locate the end of the stable branch, then jump
+                if hy == 0.0:
+                    st = last_stable(st, dn, dyn)
+                dstar = st.d
+                dj = min(dstar + hmin, d) if hy == 0.0 else dn
+                if dj <= dstar:
+                    dj = dstar + hmin
                 lb = _equilibrium_label(c, st.q)
                 sb = _curve_stiffness(c, st.q, st.F, lb)
-                new = jump(st, dn, dyn)
+                new = jump(st, dj, dyn)
                 if new is None:
-                    raise ConvergenceError(f"no stable equilibrium found near dx={dn}")
+                    raise ConvergenceError(f"no stable equilibrium found near dx={dj}")
+                nodes.append((seg, _node(c, st.d, st.q, st.F)))
+                seg += 1
                 la = _equilibrium_label(c, new.q)
                 events.append(Event(
-                    kind=_jump_event_kind(branch_continues), index=index, dx=float(dn),
+                    kind=_jump_event_kind(branch_continues), index=index, dx=float(dstar),
                     axial_load=float(-st.F[0]), stiffness_before=sb,
                     stiffness_after=_curve_stiffness(c, new.q, new.F, la),
                     angles_before=st.q, angles_after=new.q, label_before=lb, label_after=la))
                 st, cur_dy = new, dyn
+                nodes.append((seg, _node(c, st.d, st.q, st.F)))
                 break
 
     for i, d in enumerate(dxs):
         step_to(float(d), float(dy), i)
+        nodes.append((seg, _node(c, st.d, st.q, st.F)))
         lab = _equilibrium_label(c, st.q)
         rows.append((st.q.copy(), st.F.copy(), lab, _curve_stiffness(c, st.q, st.F, lab), True))
-    return rows, events
+    return rows, events + _branch_events(c, nodes, dxs, dy, ratio, window)
 
 
-def _continues(c: _Chain, q: np.ndarray, F: np.ndarray, d0: float, d1: float, dy: float,
-               q1: np.ndarray) -> Tuple[bool, bool]:
-    """Continuation of ``(q, F)`` from ``d0`` to ``d1``: (whether it reaches the state ``q1``,
-    whether the branch exists up to ``d1`` at all)."""
-    n = c.n
+def _switch_event(c: _Chain, prev: tuple, row: tuple, d0: float, d1: float, dy: float,
+                  index: int) -> Optional[Event]:
+    """Where the global minimum moves from the branch of ``prev`` (at ``d0``) to that of
+    ``row`` (at ``d1``): the zero of ``E_new(d) - E_old(d)``, both branches continued from
+    their samples (a new branch that does not exist yet counts as higher, an old one that has
+    ended as lower), by bisection to 1e-12 sum L.  None when the samples bracket no switch."""
     sumL = float(np.sum(c.L))
-    steps = max(1, int(math.ceil(abs(d1 - d0) / (0.01 * sumL))))
-    for s in range(1, steps + 1):
-        d = d0 + (d1 - d0) * s / steps
-        tgt = _target(c, d, dy)
-        H, J = _hessian(c, q, F)
-        dt = tgt - _tip(c.L, q)
-        tang = _solve(_kkt_matrix(H, J), np.concatenate([np.zeros(n), dt]))
-        q, F, ok = _kkt_newton(c, tgt, q + tang[:n], F + tang[n:], maxit=30)
-        if not ok:
-            return False, False
-    return float(np.max(np.abs(q - q1))) < 1e-6, True
+
+    def old(d: float):
+        return _trace(c, prev[0], prev[1], d0, d, dy)
+
+    def new(d: float):
+        return _trace(c, row[0], row[1], d1, d, dy)
+
+    def lower_old(d: float) -> bool:
+        a = old(d)
+        if a is None:
+            return False
+        b = new(d)
+        return b is None or _energy(c, b[0]) > _energy(c, a[0])
+
+    if not lower_old(d0) or lower_old(d1):
+        return None
+    a, b = d0, d1
+    while b - a > 1e-12 * sumL:
+        m = 0.5 * (a + b)
+        if lower_old(m):
+            a = m
+        else:
+            b = m
+    before = old(a)
+    after = new(b)
+    if after is None:
+        after = new(a)
+    if before is None or after is None:
+        return None
+    lb, la = _equilibrium_label(c, before[0]), _equilibrium_label(c, after[0])
+    return Event(kind=_jump_event_kind(old(b) is not None), index=index, dx=0.5 * (a + b),
+                 axial_load=float(-before[1][0]),
+                 stiffness_before=_curve_stiffness(c, before[0], before[1], lb),
+                 stiffness_after=_curve_stiffness(c, after[0], after[1], la),
+                 angles_before=before[0], angles_after=after[0], label_before=lb, label_after=la)
 
 
-def _follow_global(c: _Chain, dxs: np.ndarray, dy: float):
+def _follow_global(c: _Chain, dxs: np.ndarray, dy: float, ratio: float, window: float):
     rows = []
-    events: List[Event] = []
-    prev = None
-    for i, d in enumerate(dxs):
-        eqs = equilibria(c, float(d), dy)
-        if not eqs:
-            raise ConvergenceError(f"no equilibrium found at dx={d}")
-        e = eqs[0]
+    for d in dxs:
+        e = equilibria(c, float(d), dy)[0]
         stiff = float("inf") if e.label == "straight" else float(e.tip_stiffness[0, 0])
-        row = (np.array(e.angles), np.array([e.fx, e.fy]), e.label, stiff, e.stable)
-        if prev is not None:
-            lb, la = prev[2], row[2]
-            kind = None
-            if lb == "straight" and la != "straight":
-                kind = "bifurcation"
-            elif lb != "straight":
-                reached, exists = _continues(c, prev[0], prev[1], float(dxs[i - 1]), float(d), dy,
-                                             row[0])
-                if not reached:
-                    kind = _jump_event_kind(exists)
-            if kind is not None:
-                load = float(critical_force(c)) if kind == "bifurcation" else float(-prev[1][0])
-                events.append(Event(kind=kind, index=i, dx=float(d), axial_load=load,
-                                    stiffness_before=prev[3], stiffness_after=stiff,
-                                    angles_before=prev[0], angles_after=row[0],
-                                    label_before=lb, label_after=la))
-        rows.append(row)
-        prev = row
-    return rows, events
+        rows.append((np.array(e.angles), np.array([e.fx, e.fy]), e.label, stiff, e.stable))
+    events: List[Event] = []
+    for i in range(1, len(rows)):
+        prev, row = rows[i - 1], rows[i]
+        if prev[2] == "straight" and row[2] != "straight":
+            if _is_straight_chain(c):
+                mode = buckling_modes(c, count=1).modes[0]
+                side = -1.0 if row[2].endswith("-") else 1.0
+                events.append(_bifurcation_event(c, mode, side, i, row[0]))
+            continue
+        if prev[2] == "straight":
+            continue
+        d0, d1 = float(dxs[i - 1]), float(dxs[i])
+        reached = _trace(c, prev[0], prev[1], d0, d1, dy)
+        if reached is not None and float(np.max(np.abs(reached[0] - row[0]))) < 1e-6:
+            continue
+        ev = _switch_event(c, prev, row, d0, d1, dy, i)
+        if ev is None:
+            ev = Event(kind=_jump_event_kind(reached is not None), index=i, dx=d1,
+                       axial_load=float(-prev[1][0]), stiffness_before=prev[3],
+                       stiffness_after=row[3], angles_before=prev[0], angles_after=row[0],
+                       label_before=prev[2], label_after=row[2])
+        events.append(ev)
+    nodes: List[Tuple[int, _Node]] = []
+    seg = 0
+    at_event = set(e.index for e in events)
+    for i, r in enumerate(rows):
+        if i in at_event:
+            seg += 1
+        if r[4]:
+            nodes.append((seg, _node(c, float(dxs[i]), r[0], r[1])))
+        else:
+            seg += 1
+    return rows, events + _branch_events(c, nodes, dxs, dy, ratio, window)
 
 
 def force_deflection(chain: object, dx_values: object, follow: str = "stable", *,
-                     dy: float = 0.0) -> Curve:
+                     dy: float = 0.0, quasi_ratio: float = 5.0,
+                     quasi_window: float = 0.05) -> Curve:
     """Force-deflection curve of a displacement sweep ``dx_values`` at fixed ``dy``.
 
     Parameters
@@ -1410,10 +1672,14 @@ def force_deflection(chain: object, dx_values: object, follow: str = "stable", *
         raise ValueError(f"dx_values must be increasing (index {int(np.argmax(np.diff(dxs) <= 0)) + 1})")
     if not math.isfinite(dy):
         raise ValueError("dy must be finite")
+    if not (math.isfinite(quasi_ratio) and quasi_ratio > 1.0):
+        raise ValueError(f"quasi_ratio must be > 1 (got {quasi_ratio})")
+    if not (math.isfinite(quasi_window) and quasi_window > 0.0):
+        raise ValueError(f"quasi_window must be > 0 (got {quasi_window})")
     if follow == "stable":
-        rows, events = _follow_stable(c, dxs, float(dy))
+        rows, events = _follow_stable(c, dxs, float(dy), float(quasi_ratio), float(quasi_window))
     else:
-        rows, events = _follow_global(c, dxs, float(dy))
+        rows, events = _follow_global(c, dxs, float(dy), float(quasi_ratio), float(quasi_window))
     m = len(rows)
     angles = np.array([r[0] for r in rows]).reshape(m, c.n)
     F = np.array([r[1] for r in rows]).reshape(m, 2)
@@ -1423,10 +1689,7 @@ def force_deflection(chain: object, dx_values: object, follow: str = "stable", *
     p0 = _tip(c.L, c.q0)
     tips = np.array([_tip(c.L, q) for q in angles])
     en = np.array([_energy(c, q) for q in angles])
-    breaks = [e.index for e in events if e.kind != "quasi-buckling"]
-    events = list(events) + _quasi_buckling(dxs, stiff, stable, angles, labels, -F[:, 0],
-                                            0.05 * float(np.sum(c.L)), breaks)
-    events.sort(key=lambda e: (e.index, e.dx))
+    events = sorted(events, key=lambda e: (e.index, e.dx))
     return Curve(
         dx=p0[0] - tips[:, 0], dy=tips[:, 1] - p0[1], fx=F[:, 0], fy=F[:, 1],
         axial_load=-F[:, 0], energy=en, angles=angles, stiffness=stiff, stable=stable,

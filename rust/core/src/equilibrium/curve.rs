@@ -7,11 +7,16 @@
 //! accepted (a fold, or an eigenvalue crossing zero) the state jumps: from the last stable
 //! state perturbed by `±0.02` along the critical direction `Z w` (and unperturbed), the energy
 //! is minimised on the constraint; the lowest-energy stable result wins (symmetric twins: the
-//! larger first angle), and a `buckling` or `snap` event is recorded. A straight chain leaves
-//! the straight shape along its lowest buckling mode (`bifurcation`).
+//! larger first angle), and a `buckling` or `snap` event is recorded. A straight chain
+//! (`q0[1..] == 0`, rotated or not) leaves the straight shape along its lowest buckling mode
+//! on the `+` side (`bifurcation`, see [`super::straight`]).
 //!
-//! `Global`: the lowest-energy equilibrium of the grid search at each `dx` (`n <= 6`); a jump
-//! event where continuation from the previous point does not reach the new one.
+//! `Global`: the lowest-energy equilibrium of the grid search at each `dx` (`n <= 6`). Where
+//! continuation from one sample does not reach the next, the global minimum has switched
+//! branches between them: the switch is located where the energies of the two continuous
+//! branches cross (Illinois on `E_new(d) - E_old(d)`, each branch followed by continuation;
+//! a branch that ends counts as infinitely high), so the event does not depend on the
+//! sampling.
 
 use nalgebra::Vector2;
 use rayon::prelude::*;
@@ -19,12 +24,15 @@ use rayon::prelude::*;
 use super::descent::constrained_min;
 use super::events::{jump_kind, segment_events, BranchPoint, Event, EventKind};
 use super::grid::{resolve_grid, solve_equilibria, GridOptions};
-use super::straight::lowest_mode;
+use super::straight::{
+    bifurcation_load, initial_slope, is_straight_chain, is_straight_state, lowest_mode, seed,
+};
 use super::{check_finite, check_reach, kkt, reduced, target, Kind};
 use crate::buckling::Mode;
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 use crate::kinematics::{energy, tip};
+
 use crate::shape::equilibrium_label;
 
 /// Which equilibrium a curve follows.
@@ -105,11 +113,11 @@ pub struct Curve {
     pub follow: Follow,
 }
 
-fn curve_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>, label: &str) -> f64 {
+fn curve_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>, label: &str) -> Result<f64> {
     if label == "straight" {
-        return f64::INFINITY;
+        return Ok(f64::INFINITY);
     }
-    kkt::kkt_stiffness(chain, q, f)[(0, 0)]
+    Ok(kkt::kkt_stiffness(chain, q, f)?[(0, 0)])
 }
 
 #[derive(Clone)]
@@ -166,31 +174,55 @@ struct Stable<'a> {
     seg: usize,
 }
 
-fn branch_point(chain: &Chain, d: f64, q: &[f64], f: Vector2<f64>) -> BranchPoint {
+fn branch_point(chain: &Chain, d: f64, q: &[f64], f: Vector2<f64>) -> Result<BranchPoint> {
     let label = equilibrium_label(chain.lengths(), q);
-    BranchPoint {
+    Ok(BranchPoint {
         d,
-        k: curve_stiffness(chain, q, f, &label),
+        k: curve_stiffness(chain, q, f, &label)?,
         q: q.to_vec(),
         f,
         label,
-    }
+    })
+}
+
+/// The bifurcation event of a straight chain: at dx = 0, `axial_load = P_c cos alpha`,
+/// `stiffness_after` the initial post-buckling slope of the side `sg` taken.
+fn bifurcation_event(
+    chain: &Chain,
+    m: &Mode,
+    sg: f64,
+    index: usize,
+    after: &[f64],
+) -> Result<Event> {
+    Ok(Event {
+        kind: EventKind::Bifurcation,
+        index,
+        dx: 0.0,
+        axial_load: bifurcation_load(chain, m),
+        stiffness_before: f64::INFINITY,
+        stiffness_after: initial_slope(chain, m, sg)?,
+        q_before: chain.initial_angles().to_vec(),
+        q_after: after.to_vec(),
+        label_before: "straight".into(),
+        label_after: equilibrium_label(chain.lengths(), after),
+    })
 }
 
 impl Stable<'_> {
-    fn node(&mut self, s: &State) {
-        let p = branch_point(self.chain, s.d, &s.q, s.f);
+    fn node(&mut self, s: &State) -> Result<()> {
+        let p = branch_point(self.chain, s.d, &s.q, s.f)?;
         self.nodes.push((self.seg, p));
+        Ok(())
     }
 
     fn is_straight(&self, s: &State) -> bool {
-        self.straight0 && s.q.iter().all(|v| v.abs() <= 1e-12)
+        self.straight0 && is_straight_state(self.chain, &s.q)
     }
 
-    fn jump(&self, prev: &State, d: f64, ddy: f64) -> Option<State> {
+    fn jump(&self, prev: &State, d: f64, ddy: f64) -> Result<Option<State>> {
         let c = self.chain;
         let tgt = target(c, d, ddy);
-        let (_, _, v) = reduced::classify(c, &prev.q, prev.f);
+        let (_, _, v) = reduced::classify(c, &prev.q, prev.f)?;
         let mut starts = Vec::new();
         if v.iter().any(|&x| x != 0.0) {
             for sg in [1.0, -1.0] {
@@ -204,24 +236,26 @@ impl Stable<'_> {
             }
         }
         starts.push(prev.q.clone());
-        let mut results: Vec<(Vec<f64>, Vector2<f64>)> = starts
-            .iter()
-            .filter_map(|q| constrained_min(c, tgt, q, 400))
-            .collect();
+        let mut results: Vec<(Vec<f64>, Vector2<f64>)> = Vec::new();
+        for q in &starts {
+            if let Some(r) = constrained_min(c, tgt, q, 400)? {
+                results.push(r);
+            }
+        }
         if results.is_empty() && c.n() <= 6 {
             if let Ok(grid) = resolve_grid(c, &GridOptions::default()) {
-                results = solve_equilibria(c, tgt, grid.as_ref())
-                    .unwrap_or_default()
-                    .into_iter()
-                    .filter(|(q, f)| reduced::classify(c, q, *f).0 == Kind::Min)
-                    .collect();
+                for (q, f) in solve_equilibria(c, tgt, grid.as_ref())? {
+                    if reduced::classify(c, &q, f)?.0 == Kind::Min {
+                        results.push((q, f));
+                    }
+                }
             }
         }
         if results.is_empty() {
-            return None;
+            return Ok(None);
         }
         let (q, f) = pick_lowest(c, results);
-        Some(State { q, f, d })
+        Ok(Some(State { q, f, d }))
     }
 
     /// Bisection on `[st.d, bad]` (fixed `dy`) for the end of the stable branch: the state
@@ -240,7 +274,7 @@ impl Stable<'_> {
             let mid = 0.5 * (self.st.d + hi);
             let t0 = target(c, self.st.d, dy);
             let dt = target(c, mid, dy) - t0;
-            let (qp, fp, tmax) = match kkt::sensitivities(c, &self.st.q, self.st.f) {
+            let (qp, fp, tmax) = match kkt::sensitivities(c, &self.st.q, self.st.f)? {
                 Some((dq, df)) => {
                     let tq = &dq * dt;
                     let qp: Vec<f64> = (0..n).map(|i| self.st.q[i] + tq[i]).collect();
@@ -249,9 +283,12 @@ impl Stable<'_> {
                 }
                 None => (self.st.q.clone(), self.st.f, 0.0),
             };
-            let ok = kkt::newton(c, target(c, mid, dy), &qp, fp, 30).filter(|(qn, fnew)| {
-                max_abs_diff(qn, &qp) <= 0.1 + 2.0 * tmax && reduced::is_min(c, qn, *fnew)
-            });
+            let mut ok = None;
+            if let Some((qn, fnew)) = kkt::newton(c, target(c, mid, dy), &qp, fp, 30)? {
+                if max_abs_diff(&qn, &qp) <= 0.1 + 2.0 * tmax && reduced::is_min(c, &qn, fnew)? {
+                    ok = Some((qn, fnew));
+                }
+            }
             match ok {
                 Some((q, f)) => self.st = State { q, f, d: mid },
                 None => hi = mid,
@@ -297,53 +334,32 @@ impl Stable<'_> {
                     let m1 = self.mode1.clone().ok_or_else(|| {
                         Self::no_conv("no buckling mode of the straight chain".into())
                     })?;
-                    let l = c.lengths();
-                    let mut th = 0.0;
-                    let mut lth2 = 0.0;
-                    for (lj, qj) in l.iter().zip(&m1.angles) {
-                        th += qj;
-                        lth2 += lj * th * th;
-                    }
-                    let mu = if dn > 0.0 {
-                        (2.0 * dn.max(1e-300) / lth2).sqrt()
-                    } else {
-                        0.0
-                    };
-                    let qg: Vec<f64> = m1.angles.iter().map(|v| mu * v).collect();
-                    let fg = Vector2::new(-m1.load, mu * m1.transverse_reaction);
-                    let mut new =
-                        kkt::newton(c, tgt, &qg, fg, 60).map(|(q, f)| State { q, f, d: dn });
-                    let bad = match &new {
-                        None => true,
-                        Some(s) => reduced::classify(c, &s.q, s.f).0 != Kind::Min,
-                    };
-                    if bad {
-                        let start: Vec<f64> = if dn > 0.0 {
-                            qg.clone()
-                        } else {
-                            m1.angles.iter().map(|v| v * 1e-3).collect()
-                        };
-                        if let Some((q, f)) = constrained_min(c, tgt, &start, 400) {
+                    // the + side of the lowest mode; the - side where + gives no stable state
+                    let mut new = None;
+                    let mut side = 1.0;
+                    for sg in [1.0, -1.0] {
+                        let (qg, fg) = seed(c, &m1, sg, dn);
+                        let mut cand = kkt::newton(c, tgt, &qg, fg, 60)?;
+                        if let Some((q, f)) = &cand {
+                            if reduced::classify(c, q, *f)?.0 != Kind::Min {
+                                cand = None;
+                            }
+                        }
+                        if cand.is_none() && dn > 0.0 {
+                            cand = constrained_min(c, tgt, &qg, 400)?;
+                        }
+                        if let Some((q, f)) = cand {
                             new = Some(State { q, f, d: dn });
+                            side = sg;
+                            break;
                         }
                     }
                     let new = new.ok_or_else(|| {
                         Self::no_conv(format!("could not leave the straight shape at dx={dn}"))
                     })?;
                     if !self.is_straight(&new) {
-                        let la = equilibrium_label(c.lengths(), &new.q);
-                        self.events.push(Event {
-                            kind: EventKind::Bifurcation,
-                            index,
-                            dx: 0.0,
-                            axial_load: m1.load,
-                            stiffness_before: f64::INFINITY,
-                            stiffness_after: curve_stiffness(c, &new.q, new.f, &la),
-                            q_before: self.st.q.clone(),
-                            q_after: new.q.clone(),
-                            label_before: "straight".into(),
-                            label_after: la,
-                        });
+                        self.events
+                            .push(bifurcation_event(c, &m1, side, index, &new.q)?);
                     }
                     let left = !self.is_straight(&new);
                     self.st = new;
@@ -356,7 +372,7 @@ impl Stable<'_> {
                 // predictor from the KKT tangent
                 let t0 = target(c, self.st.d, self.cur_dy);
                 let dt = tgt - t0;
-                let (qp, fp, tmax) = match kkt::sensitivities(c, &self.st.q, self.st.f) {
+                let (qp, fp, tmax) = match kkt::sensitivities(c, &self.st.q, self.st.f)? {
                     Some((dq, df)) => {
                         let tq = &dq * dt;
                         let qp: Vec<f64> = (0..n).map(|i| self.st.q[i] + tq[i]).collect();
@@ -367,10 +383,10 @@ impl Stable<'_> {
                 };
                 let mut good = None;
                 let mut branch_continues = false;
-                if let Some((qn, fnew)) = kkt::newton(c, tgt, &qp, fp, 30) {
+                if let Some((qn, fnew)) = kkt::newton(c, tgt, &qp, fp, 30)? {
                     if max_abs_diff(&qn, &qp) <= 0.1 + 2.0 * tmax {
                         branch_continues = true;
-                        if reduced::is_min(c, &qn, fnew) {
+                        if reduced::is_min(c, &qn, fnew)? {
                             good = Some((qn, fnew));
                         }
                     }
@@ -396,12 +412,12 @@ impl Stable<'_> {
                     dj = dstar + hmin;
                 }
                 let lb = equilibrium_label(c.lengths(), &self.st.q);
-                let sb = curve_stiffness(c, &self.st.q, self.st.f, &lb);
+                let sb = curve_stiffness(c, &self.st.q, self.st.f, &lb)?;
                 let prev = self.st.clone();
-                let new = self.jump(&prev, dj, dyn_).ok_or_else(|| {
+                let new = self.jump(&prev, dj, dyn_)?.ok_or_else(|| {
                     Self::no_conv(format!("no stable equilibrium found near dx={dj}"))
                 })?;
-                self.node(&prev);
+                self.node(&prev)?;
                 self.seg += 1;
                 let la = equilibrium_label(c.lengths(), &new.q);
                 self.events.push(Event {
@@ -410,7 +426,7 @@ impl Stable<'_> {
                     dx: dstar,
                     axial_load: -prev.f.x,
                     stiffness_before: sb,
-                    stiffness_after: curve_stiffness(c, &new.q, new.f, &la),
+                    stiffness_after: curve_stiffness(c, &new.q, new.f, &la)?,
                     q_before: prev.q.clone(),
                     q_after: new.q.clone(),
                     label_before: lb,
@@ -419,7 +435,7 @@ impl Stable<'_> {
                 self.st = new;
                 self.cur_dy = dyn_;
                 let st = self.st.clone();
-                self.node(&st);
+                self.node(&st)?;
                 break;
             }
         }
@@ -443,7 +459,7 @@ fn follow_stable(
         cur_dy: 0.0,
         events: Vec::new(),
         mode1: None,
-        straight0: chain.is_straight(),
+        straight0: is_straight_chain(chain),
         nodes: Vec::new(),
         seg: 0,
     };
@@ -451,9 +467,9 @@ fn follow_stable(
     for (i, &d) in dxs.iter().enumerate() {
         s.step_to(d, dy, i)?;
         let st = s.st.clone();
-        s.node(&st);
+        s.node(&st)?;
         let label = equilibrium_label(chain.lengths(), &s.st.q);
-        let stiffness = curve_stiffness(chain, &s.st.q, s.st.f, &label);
+        let stiffness = curve_stiffness(chain, &s.st.q, s.st.f, &label)?;
         rows.push(Row {
             q: s.st.q.clone(),
             f: s.st.f,
@@ -487,10 +503,10 @@ fn eval_branch(
     let Some((q, f)) = kkt::trace(chain, &start.q, start.f, t0, t1, hmax, hmin)? else {
         return Ok(None);
     };
-    if !reduced::is_min(chain, &q, f) {
+    if !reduced::is_min(chain, &q, f)? {
         return Ok(None);
     }
-    Ok(Some(branch_point(chain, d, &q, f)))
+    Ok(Some(branch_point(chain, d, &q, f)?))
 }
 
 /// Limit points and quasi-buckling events of the followed stable branches `(segment,
@@ -544,45 +560,84 @@ fn branch_events(
     Ok(out)
 }
 
-/// Continuation of `(q, F)` from `d0` to `d1`: (whether it reaches the state `q1`, whether
-/// the branch exists up to `d1` at all).
-fn continues(
+/// The branch through `(q, F)` at `d0`, followed by continuation to `d1` (fixed `dy`);
+/// `None` where it cannot be followed (it ends at a fold before `d1`).
+fn follow_to(
     chain: &Chain,
     q: &[f64],
     f: Vector2<f64>,
     d0: f64,
     d1: f64,
     dy: f64,
-    q1: &[f64],
-) -> (bool, bool) {
-    let n = chain.n();
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
     let sum_l = chain.total_length();
-    let steps = (((d1 - d0).abs() / (0.01 * sum_l)).ceil() as usize).max(1);
-    let mut q = q.to_vec();
-    let mut f = f;
-    for s in 1..=steps {
-        let d = d0 + (d1 - d0) * (s as f64) / (steps as f64);
-        let tgt = target(chain, d, dy);
-        let dt = tgt - tip(chain, &q);
-        let (qp, fp) = match kkt::sensitivities(chain, &q, f) {
-            Some((dq, df)) => {
-                let tq = &dq * dt;
-                (
-                    (0..n).map(|i| q[i] + tq[i]).collect::<Vec<f64>>(),
-                    f + df * dt,
-                )
-            }
-            None => (q.clone(), f),
-        };
-        match kkt::newton(chain, tgt, &qp, fp, 30) {
-            Some((qn, fnew)) => {
-                q = qn;
-                f = fnew;
-            }
-            None => return (false, false),
-        }
+    let (t0, t1) = (target(chain, d0, dy), target(chain, d1, dy));
+    kkt::trace(chain, q, f, t0, t1, 0.01 * sum_l, 1e-9 * sum_l)
+}
+
+/// Runs `f` with the caller's cancellation token installed (tasks of a thread pool).
+fn with_token<R>(token: &Option<crate::cancel::Token>, f: impl FnOnce() -> R) -> R {
+    match token {
+        Some(t) => crate::cancel::scope(t, f),
+        None => f(),
     }
-    (max_abs_diff(&q, q1) < 1e-6, true)
+}
+
+/// Where the global minimum switches from the branch of `p` (at `d0`) to the branch of `r`
+/// (at `d1 > d0`): the root of `h(d) = E_r(d) - E_p(d)` (each branch followed by
+/// continuation; `h = +inf` where the new branch does not exist yet, `h <= 0` where the old
+/// one has ended) by the Illinois method to `1e-12 sum L`. `None` when the samples do not
+/// bracket a switch (then the event stays at the sample).
+fn locate_switch(
+    chain: &Chain,
+    p: &Row,
+    r: &Row,
+    d0: f64,
+    d1: f64,
+    dy: f64,
+    index: usize,
+) -> Result<Option<Event>> {
+    let old = |d: f64| follow_to(chain, &p.q, p.f, d0, d, dy);
+    let new = |d: f64| follow_to(chain, &r.q, r.f, d1, d, dy);
+    let h = |d: f64| -> Result<Option<f64>> {
+        let Some(a) = old(d)? else {
+            return Ok(None);
+        };
+        let Some(b) = new(d)? else {
+            return Ok(Some(f64::INFINITY));
+        };
+        Ok(Some(energy(chain, &b.0) - energy(chain, &a.0)))
+    };
+    let Some(ha) = h(d0)? else {
+        return Ok(None);
+    };
+    let hb = h(d1)?.unwrap_or(f64::NEG_INFINITY);
+    if !(ha > 0.0 && hb <= 0.0) {
+        return Ok(None);
+    }
+    let tol = 1e-12 * chain.total_length();
+    let (lo, hi) = super::events::illinois_bracket(&h, d0, d1, ha, hb, tol)?;
+    let Some(before) = old(lo)? else {
+        return Ok(None);
+    };
+    let Some(after) = new(hi)?.or(new(lo)?) else {
+        return Ok(None);
+    };
+    let goes_on = old(hi)?.is_some();
+    let lb = equilibrium_label(chain.lengths(), &before.0);
+    let la = equilibrium_label(chain.lengths(), &after.0);
+    Ok(Some(Event {
+        kind: jump_kind(goes_on),
+        index,
+        dx: 0.5 * (lo + hi),
+        axial_load: -before.1.x,
+        stiffness_before: curve_stiffness(chain, &before.0, before.1, &lb)?,
+        stiffness_after: curve_stiffness(chain, &after.0, after.1, &la)?,
+        q_before: before.0,
+        q_after: after.0,
+        label_before: lb,
+        label_after: la,
+    }))
 }
 
 fn follow_global(
@@ -592,16 +647,20 @@ fn follow_global(
     opts: &CurveOptions,
 ) -> Result<(Vec<Row>, Vec<Event>)> {
     let grid = resolve_grid(chain, &opts.grid)?;
+    let token = crate::cancel::current();
     let found: Vec<Result<super::Equilibrium>> = dxs
         .par_iter()
         .map(|&d| {
-            let t = target(chain, d, dy);
-            let eqs = super::grid::finish(chain, solve_equilibria(chain, t, grid.as_ref())?);
-            eqs.into_iter().next().ok_or_else(|| Error::NoConvergence {
-                method: "grid search",
-                iterations: 0,
-                residual: f64::NAN,
-                hint: format!("no equilibrium found at dx={d}"),
+            with_token(&token, || {
+                crate::cancel::check()?;
+                let t = target(chain, d, dy);
+                let eqs = super::grid::finish(chain, solve_equilibria(chain, t, grid.as_ref())?)?;
+                eqs.into_iter().next().ok_or_else(|| Error::NoConvergence {
+                    method: "grid search",
+                    iterations: 0,
+                    residual: f64::NAN,
+                    hint: format!("no equilibrium found at dx={d}"),
+                })
             })
         })
         .collect();
@@ -622,52 +681,61 @@ fn follow_global(
             stable,
         });
     }
-    let jumps: Vec<Option<EventKind>> = (0..rows.len())
+    let mode1 = if is_straight_chain(chain) {
+        lowest_mode(chain)
+    } else {
+        None
+    };
+    let jumps: Vec<Result<Option<Event>>> = (0..rows.len())
         .into_par_iter()
         .map(|i| {
-            if i == 0 {
-                return None;
-            }
-            let (p, r) = (&rows[i - 1], &rows[i]);
-            if p.label == "straight" && r.label != "straight" {
-                Some(EventKind::Bifurcation)
-            } else if p.label != "straight" {
-                let (reached, exists) = continues(chain, &p.q, p.f, dxs[i - 1], dxs[i], dy, &r.q);
-                (!reached).then(|| jump_kind(exists))
-            } else {
-                None
-            }
+            with_token(&token, || -> Result<Option<Event>> {
+                crate::cancel::check()?;
+                if i == 0 {
+                    return Ok(None);
+                }
+                let (p, r) = (&rows[i - 1], &rows[i]);
+                if p.label == "straight" && r.label != "straight" {
+                    let Some(m1) = &mode1 else {
+                        return Ok(None);
+                    };
+                    let sg = if r.label.ends_with('-') { -1.0 } else { 1.0 };
+                    return Ok(Some(bifurcation_event(chain, m1, sg, i, &r.q)?));
+                }
+                if p.label == "straight" {
+                    return Ok(None);
+                }
+                let (d0, d1) = (dxs[i - 1], dxs[i]);
+                let reached = follow_to(chain, &p.q, p.f, d0, d1, dy)?;
+                if let Some((q, _)) = &reached {
+                    if max_abs_diff(q, &r.q) < 1e-6 {
+                        return Ok(None);
+                    }
+                }
+                if let Some(ev) = locate_switch(chain, p, r, d0, d1, dy, i)? {
+                    return Ok(Some(ev));
+                }
+                // not bracketed (a branch the grid missed at one sample): at the sample
+                Ok(Some(Event {
+                    kind: jump_kind(reached.is_some()),
+                    index: i,
+                    dx: d1,
+                    axial_load: -p.f.x,
+                    stiffness_before: p.stiffness,
+                    stiffness_after: r.stiffness,
+                    q_before: p.q.clone(),
+                    q_after: r.q.clone(),
+                    label_before: p.label.clone(),
+                    label_after: r.label.clone(),
+                }))
+            })
         })
         .collect();
     let mut events = Vec::new();
-    let mut pcr = None;
-    for (i, kind) in jumps.into_iter().enumerate() {
-        let Some(kind) = kind else { continue };
-        let (p, r) = (&rows[i - 1], &rows[i]);
-        let load = if kind == EventKind::Bifurcation {
-            if pcr.is_none() {
-                pcr = Some(lowest_mode(chain).map(|m| m.load).unwrap_or(f64::NAN));
-            }
-            pcr.unwrap_or(f64::NAN)
-        } else {
-            -p.f.x
-        };
-        events.push(Event {
-            kind,
-            index: i,
-            dx: if kind == EventKind::Bifurcation {
-                0.0
-            } else {
-                dxs[i]
-            },
-            axial_load: load,
-            stiffness_before: p.stiffness,
-            stiffness_after: r.stiffness,
-            q_before: p.q.clone(),
-            q_after: r.q.clone(),
-            label_before: p.label.clone(),
-            label_after: r.label.clone(),
-        });
+    for j in jumps {
+        if let Some(e) = j? {
+            events.push(e);
+        }
     }
     let mut nodes = Vec::with_capacity(rows.len());
     let mut seg = 0;
@@ -676,7 +744,7 @@ fn follow_global(
             seg += 1;
         }
         if r.stable {
-            nodes.push((seg, branch_point(chain, dxs[i], &r.q, r.f)));
+            nodes.push((seg, branch_point(chain, dxs[i], &r.q, r.f)?));
         } else {
             seg += 1;
         }

@@ -8,6 +8,7 @@ use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2};
 
 use super::{kkt, reduced, tscale, Kind};
 use crate::chain::Chain;
+use crate::error::Result;
 use crate::kinematics::{energy, LinkSums};
 
 /// Moves `q` onto `tip(q) = target` by minimum-norm Gauss-Newton steps (capped at 0.3 rad).
@@ -44,30 +45,35 @@ pub(crate) fn project(chain: &Chain, q: &[f64], t: Vector2<f64>, maxit: usize) -
 }
 
 /// Minimises the strain energy on `tip(q) = target` from `q`; a stable equilibrium `(q, F)`
-/// or `None`.
+/// or `None`; `Err` when a dense matrix cannot be allocated (or on cancellation).
 pub(crate) fn constrained_min(
     chain: &Chain,
     t: Vector2<f64>,
     q: &[f64],
     maxit: usize,
-) -> Option<(Vec<f64>, Vector2<f64>)> {
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
     let n = chain.n();
     let sum_l = chain.total_length();
     let k = chain.stiffness();
     let q0 = chain.initial_angles();
-    let mut q = project(chain, q, t, 40)?;
+    let Some(mut q) = project(chain, q, t, 40) else {
+        return Ok(None);
+    };
     for _ in 0..maxit {
+        crate::cancel::check()?;
         let sums = LinkSums::new(chain.lengths(), &q);
         let f = kkt::lsq_force(chain, &sums, &q);
-        let z = reduced::null_basis(&sums, sum_l);
+        let z = reduced::null_basis(&sums, sum_l)?;
         if z.ncols() == 0 {
             break;
         }
-        let h = reduced::hessian_from(chain, &sums, f);
+        let h = reduced::hessian_from(chain, &sums, f)?;
         let grad_full = DVector::from_iterator(n, (0..n).map(|i| k[i] * (q[i] - q0[i])));
         let g = z.transpose() * &grad_full;
         let hr = z.transpose() * (&h * &z);
-        let eig = SymmetricEigen::try_new(hr, 1e-15, 10_000)?;
+        let Some(eig) = SymmetricEigen::try_new(hr, 1e-15, 10_000) else {
+            return Ok(None);
+        };
         let (w, v) = (&eig.eigenvalues, &eig.eigenvectors);
         let mut i0 = 0;
         for i in 0..w.len() {
@@ -124,6 +130,8 @@ pub(crate) fn constrained_min(
     }
     let sums = LinkSums::new(chain.lengths(), &q);
     let f = kkt::lsq_force(chain, &sums, &q);
-    let (qs, fs) = kkt::newton(chain, t, &q, f, 60)?;
-    (reduced::classify(chain, &qs, fs).0 == Kind::Min).then_some((qs, fs))
+    let Some((qs, fs)) = kkt::newton(chain, t, &q, f, 60)? else {
+        return Ok(None);
+    };
+    Ok((reduced::classify(chain, &qs, fs)?.0 == Kind::Min).then_some((qs, fs)))
 }

@@ -84,12 +84,26 @@ pub(crate) type BranchFn<'a> = dyn Fn(f64) -> crate::Result<Option<BranchPoint>>
 /// to `tol` in the abscissa; `g` returning `None` counts as `<= 0`.
 fn illinois(
     g: &dyn Fn(f64) -> crate::Result<Option<f64>>,
+    a: f64,
+    b: f64,
+    ga: f64,
+    gb: f64,
+    tol: f64,
+) -> crate::Result<f64> {
+    let (a, b) = illinois_bracket(g, a, b, ga, gb, tol)?;
+    Ok(0.5 * (a + b))
+}
+
+/// The final bracket `[a, b]` (`g(a) > 0 >= g(b)`, `b - a <= tol`) of [`illinois`]; an
+/// infinite `g` falls back to bisection.
+pub(crate) fn illinois_bracket(
+    g: &dyn Fn(f64) -> crate::Result<Option<f64>>,
     mut a: f64,
     mut b: f64,
     mut ga: f64,
     mut gb: f64,
     tol: f64,
-) -> crate::Result<f64> {
+) -> crate::Result<(f64, f64)> {
     let mut side = 0i32;
     for _ in 0..200 {
         crate::cancel::check()?;
@@ -121,7 +135,7 @@ fn illinois(
             side = -1;
         }
     }
-    Ok(0.5 * (a + b))
+    Ok((a, b))
 }
 
 /// Maximum of `s` on `[a, b]` by golden-section search to `tol` in the abscissa.

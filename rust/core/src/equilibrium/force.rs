@@ -48,13 +48,14 @@ pub fn equilibrium_under_force(
     let mut r = residual(chain, &q, f);
     let mut converged = false;
     for _ in 0..MAXIT {
+        crate::cancel::check()?;
         let nr = norm(&r);
         if nr <= kkt::KKT_TOL * ts {
             converged = true;
             break;
         }
         let sums = LinkSums::new(chain.lengths(), &q);
-        let h = hessian_from(chain, &sums, f);
+        let h = hessian_from(chain, &sums, f)?;
         let rhs = DMatrix::from_iterator(n, 1, r.iter().map(|v| -v));
         let Some(step) = kkt::solve(&h, &rhs) else {
             break;
@@ -92,12 +93,12 @@ pub fn equilibrium_under_force(
         });
     }
     let sums = LinkSums::new(chain.lengths(), &q);
-    let h = hessian_from(chain, &sums, f);
+    let h = hessian_from(chain, &sums, f)?;
     let tol = 1e-9 * ts;
     let kind = match SymmetricEigen::try_new(h, 1e-15, 10_000) {
         Some(e) if e.eigenvalues.iter().all(|&v| v > tol) => Kind::Min,
         Some(e) if e.eigenvalues.iter().all(|&v| v < -tol) => Kind::Max,
         _ => Kind::Saddle,
     };
-    Ok(Equilibrium::build(chain, q, f, kind))
+    Equilibrium::build(chain, q, f, kind)
 }

@@ -369,7 +369,7 @@ fn mode_seeds(chain: &Chain, t: Vector2<f64>, dx: f64) -> Result<Vec<(Vec<f64>, 
             let a = sg * amp(dx, &m.angles);
             let qs: Vec<f64> = q0.iter().zip(&m.angles).map(|(q, w)| q + a * w).collect();
             let fs = Vector2::new(-m.load, a * m.transverse_reaction);
-            if let Some(s) = kkt::newton(chain, t, &qs, fs, 60) {
+            if let Some(s) = kkt::newton(chain, t, &qs, fs, 60)? {
                 out.push(s);
             }
             // a straight chain's branch, from d_s to the target
@@ -378,7 +378,7 @@ fn mode_seeds(chain: &Chain, t: Vector2<f64>, dx: f64) -> Result<Vec<(Vec<f64>, 
                 let ts = target(chain, d_s, 0.0);
                 let qs: Vec<f64> = m.angles.iter().map(|w| a * w).collect();
                 let fs = Vector2::new(-m.load, a * m.transverse_reaction);
-                if let Some((q1, f1)) = kkt::newton(chain, ts, &qs, fs, 60) {
+                if let Some((q1, f1)) = kkt::newton(chain, ts, &qs, fs, 60)? {
                     if let Some(s) = kkt::trace(chain, &q1, f1, ts, t, hmax, hmin)? {
                         out.push(s);
                     }
@@ -438,7 +438,7 @@ pub(crate) fn solve_equilibria(
         }
         let sums = crate::kinematics::LinkSums::new(chain.lengths(), &q);
         let f = kkt::lsq_force(chain, &sums, &q);
-        if let Some((qs, fs)) = kkt::newton(chain, t, &q, f, 60) {
+        if let Some((qs, fs)) = kkt::newton(chain, t, &q, f, 60)? {
             push(&mut found, qs, fs);
         }
     }
@@ -452,14 +452,17 @@ pub(crate) fn solve_equilibria(
 
 /// Builds, classifies and sorts: energy ascending; symmetric twins (equal energy within
 /// `1e-9 max k`) ordered `+` before `-`, then by larger first angle.
-pub(crate) fn finish(chain: &Chain, found: Vec<(Vec<f64>, Vector2<f64>)>) -> Vec<Equilibrium> {
+pub(crate) fn finish(
+    chain: &Chain,
+    found: Vec<(Vec<f64>, Vector2<f64>)>,
+) -> Result<Vec<Equilibrium>> {
     let mut eqs: Vec<Equilibrium> = found
         .into_iter()
         .map(|(q, f)| {
-            let kind = reduced::classify(chain, &q, f).0;
+            let kind = reduced::classify(chain, &q, f)?.0;
             Equilibrium::build(chain, q, f, kind)
         })
-        .collect();
+        .collect::<Result<_>>()?;
     eqs.sort_by(|a, b| a.energy.total_cmp(&b.energy));
     let kmax = chain.stiffness().iter().fold(0.0f64, |a, &b| a.max(b));
     let escale = (kmax * 1e-9).max(1e-300);
@@ -482,7 +485,7 @@ pub(crate) fn finish(chain: &Chain, found: Vec<(Vec<f64>, Vector2<f64>)>) -> Vec
         group.push(e);
     }
     flush(&mut group, &mut out);
-    out
+    Ok(out)
 }
 
 /// Resolves the grid size for `n`, with the errors of the public API.
@@ -542,7 +545,7 @@ pub fn equilibria(chain: &Chain, dx: f64, dy: f64, opts: &GridOptions) -> Result
     let grid = resolve_grid(chain, opts)?;
     let t = target(chain, dx, dy);
     check_reach(chain, t)?;
-    let eqs = finish(chain, solve_equilibria(chain, t, grid.as_ref())?);
+    let eqs = finish(chain, solve_equilibria(chain, t, grid.as_ref())?)?;
     let n = chain.n();
     let g = grid.as_ref().map_or(1, |g| g.g);
     let want = if chain.is_straight() && dx > 0.0 && dy == 0.0 && n > 2 {

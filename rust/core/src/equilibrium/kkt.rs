@@ -8,23 +8,45 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 
 use super::tscale;
+use crate::alloc::try_zeros_2d;
 use crate::chain::Chain;
 use crate::error::Result;
 use crate::kinematics::LinkSums;
 
+/// A `rows x cols` zero matrix for a chain of `n` links, allocated through
+/// [`crate::alloc::try_zeros_2d`]: [`crate::Error::OutOfMemory`] (naming `what`, `n` and the
+/// bytes) instead of an abort when it cannot be allocated.
+pub(crate) fn dense_zeros(
+    what: &'static str,
+    n: usize,
+    rows: usize,
+    cols: usize,
+) -> Result<DMatrix<f64>> {
+    Ok(DMatrix::from_vec(
+        rows,
+        cols,
+        try_zeros_2d(what, n, rows, cols)?,
+    ))
+}
+
 /// Relative tolerance of converged KKT residuals (torques vs `tscale`, tip vs `sum L`).
 pub const KKT_TOL: f64 = 1e-12;
 
-/// The KKT matrix `[[H, -J^T], [J, 0]]` at `(q, F)`.
-pub fn kkt_matrix(chain: &Chain, q: &[f64], f: Vector2<f64>) -> DMatrix<f64> {
+/// The KKT matrix `[[H, -J^T], [J, 0]]` at `(q, F)` (dense, `(n + 2)^2` entries:
+/// [`crate::Error::OutOfMemory`] when it cannot be allocated).
+pub fn kkt_matrix(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<DMatrix<f64>> {
     let sums = LinkSums::new(chain.lengths(), q);
     kkt_matrix_from(chain, &sums, f)
 }
 
-pub(crate) fn kkt_matrix_from(chain: &Chain, sums: &LinkSums, f: Vector2<f64>) -> DMatrix<f64> {
+pub(crate) fn kkt_matrix_from(
+    chain: &Chain,
+    sums: &LinkSums,
+    f: Vector2<f64>,
+) -> Result<DMatrix<f64>> {
     let n = chain.n();
     let k = chain.stiffness();
-    let mut m = DMatrix::zeros(n + 2, n + 2);
+    let mut m = dense_zeros("the KKT matrix", n, n + 2, n + 2)?;
     for j in 0..n {
         for i in 0..n {
             let mx = i.max(j);
@@ -37,7 +59,7 @@ pub(crate) fn kkt_matrix_from(chain: &Chain, sums: &LinkSums, f: Vector2<f64>) -
         m[(n, j)] = -sums.sy[j];
         m[(n + 1, j)] = sums.sx[j];
     }
-    m
+    Ok(m)
 }
 
 /// Residual `[k (q - q0) - J^T F ; tip(q) - target]` and its two norms (torque, tip).
@@ -79,14 +101,15 @@ pub(crate) fn solve(m: &DMatrix<f64>, b: &DMatrix<f64>) -> Option<DMatrix<f64>> 
 
 /// Newton on the KKT system from `(q, F)` towards `target`: at most `maxit` iterations, the
 /// angle part of a step capped at 0.5 rad. `None` unless both residual norms fall below
-/// [`KKT_TOL`] (relative): an unconverged state is never returned.
+/// [`KKT_TOL`] (relative): an unconverged state is never returned. `Err` only when the KKT
+/// matrix cannot be allocated (or on cancellation).
 pub fn newton(
     chain: &Chain,
     target: Vector2<f64>,
     q: &[f64],
     f: Vector2<f64>,
     maxit: usize,
-) -> Option<(Vec<f64>, Vector2<f64>)> {
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
     let n = chain.n();
     let sum_l = chain.total_length();
     let mut q = q.to_vec();
@@ -96,14 +119,16 @@ pub fn newton(
         let (r, n1, n2) = residual(chain, &sums, &q, f, target);
         let ts = tscale(chain, f) + 1e-300;
         if n1 <= KKT_TOL * ts && n2 <= KKT_TOL * sum_l {
-            return Some((q, f));
+            return Ok(Some((q, f)));
         }
         if !(q.iter().all(|v| v.is_finite()) && f.x.is_finite() && f.y.is_finite()) {
-            return None;
+            return Ok(None);
         }
-        let m = kkt_matrix_from(chain, &sums, f);
+        let m = kkt_matrix_from(chain, &sums, f)?;
         let rhs = DMatrix::from_column_slice(n + 2, 1, (-r).as_slice());
-        let mut step = solve(&m, &rhs)?;
+        let Some(mut step) = solve(&m, &rhs) else {
+            return Ok(None);
+        };
         let big = (0..n).fold(0.0f64, |a, i| a.max(step[i].abs()));
         if big > 0.5 {
             step *= 0.5 / big;
@@ -116,7 +141,7 @@ pub fn newton(
     let sums = LinkSums::new(chain.lengths(), &q);
     let (_, n1, n2) = residual(chain, &sums, &q, f, target);
     let ts = tscale(chain, f) + 1e-300;
-    (n1 <= KKT_TOL * ts && n2 <= KKT_TOL * sum_l).then_some((q, f))
+    Ok((n1 <= KKT_TOL * ts && n2 <= KKT_TOL * sum_l).then_some((q, f)))
 }
 
 /// Least-squares tip force of a configuration, `argmin |k (q - q0) - J^T F|`.
@@ -149,14 +174,15 @@ pub(crate) fn lsq_force(chain: &Chain, sums: &LinkSums, q: &[f64]) -> Vector2<f6
 }
 
 /// Sensitivities of an equilibrium: `dq / d target` (n x 2) and `dF / d target` (2 x 2).
-/// `None` when the KKT matrix is singular (or numerically so).
+/// `None` when the KKT matrix is singular (or numerically so); `Err` when it cannot be
+/// allocated.
 pub(crate) fn sensitivities(
     chain: &Chain,
     q: &[f64],
     f: Vector2<f64>,
-) -> Option<(DMatrix<f64>, Matrix2<f64>)> {
+) -> Result<Option<(DMatrix<f64>, Matrix2<f64>)>> {
     let n = chain.n();
-    let m = kkt_matrix(chain, q, f);
+    let m = kkt_matrix(chain, q, f)?;
     let lu = m.clone().lu();
     let u = lu.u();
     let (mut umin, mut umax) = (f64::INFINITY, 0.0f64);
@@ -166,25 +192,27 @@ pub(crate) fn sensitivities(
         umax = umax.max(v);
     }
     if !(umin.is_finite() && umax > 0.0) || umin <= 1e-13 * umax {
-        return None;
+        return Ok(None);
     }
     let mut rhs = DMatrix::zeros(n + 2, 2);
     rhs[(n, 0)] = 1.0;
     rhs[(n + 1, 1)] = 1.0;
-    let x = lu.solve(&rhs)?;
+    let Some(x) = lu.solve(&rhs) else {
+        return Ok(None);
+    };
     if !x.iter().all(|v| v.is_finite()) {
-        return None;
+        return Ok(None);
     }
     let dq = x.rows(0, n).into_owned();
     let df = Matrix2::new(x[(n, 0)], x[(n, 1)], x[(n + 1, 0)], x[(n + 1, 1)]);
-    Some((dq, df))
+    Ok(Some((dq, df)))
 }
 
 /// `dF / d tip` at `(q, F)`, NaN where the KKT matrix is singular.
-pub(crate) fn kkt_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Matrix2<f64> {
-    sensitivities(chain, q, f)
+pub(crate) fn kkt_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<Matrix2<f64>> {
+    Ok(sensitivities(chain, q, f)?
         .map(|(_, df)| df)
-        .unwrap_or_else(|| Matrix2::from_element(f64::NAN))
+        .unwrap_or_else(|| Matrix2::from_element(f64::NAN)))
 }
 
 /// Tip stiffness `dF / d tip` (2 x 2; rows `fx, fy`, columns `x, y`) of the chain at angles `q`
@@ -195,7 +223,7 @@ pub fn tip_stiffness(chain: &Chain, q: &[f64], fx: f64, fy: f64) -> Result<Matri
     chain.check_angles("angles", q)?;
     super::check_finite("fx", fx)?;
     super::check_finite("fy", fy)?;
-    Ok(kkt_stiffness(chain, q, Vector2::new(fx, fy)))
+    kkt_stiffness(chain, q, Vector2::new(fx, fy))
 }
 
 /// Follows the equilibrium `(q, F)` at the target `t0` along the straight target path
@@ -229,7 +257,7 @@ pub(crate) fn trace(
         let ta = t0 + (t1 - t0) * s;
         let tb = t0 + (t1 - t0) * sn;
         let dt = tb - ta;
-        let (qp, fp, tmax) = match sensitivities(chain, &q, f) {
+        let (qp, fp, tmax) = match sensitivities(chain, &q, f)? {
             Some((dq, df)) => {
                 let tq = &dq * dt;
                 let tmax = tq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -237,7 +265,7 @@ pub(crate) fn trace(
             }
             None => (q.clone(), f, 0.0),
         };
-        let next = newton(chain, tb, &qp, fp, 30).filter(|(qn, _)| {
+        let next = newton(chain, tb, &qp, fp, 30)?.filter(|(qn, _)| {
             qn.iter()
                 .zip(&qp)
                 .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))

@@ -86,11 +86,16 @@ impl Equilibrium {
         -self.f.x
     }
 
-    pub(crate) fn build(chain: &Chain, q: Vec<f64>, f: Vector2<f64>, kind: Kind) -> Self {
+    pub(crate) fn build(
+        chain: &Chain,
+        q: Vec<f64>,
+        f: Vector2<f64>,
+        kind: Kind,
+    ) -> crate::Result<Self> {
         let p = tip(chain, &q);
         let p0 = tip(chain, chain.initial_angles());
-        let ks = kkt::kkt_stiffness(chain, &q, f);
-        Equilibrium {
+        let ks = kkt::kkt_stiffness(chain, &q, f)?;
+        Ok(Equilibrium {
             energy: energy(chain, &q),
             label: equilibrium_label(chain.lengths(), &q),
             dx: p0.x - p.x,
@@ -99,7 +104,7 @@ impl Equilibrium {
             q,
             f,
             kind,
-        }
+        })
     }
 }
 

@@ -3,16 +3,18 @@
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2};
 
+use super::kkt::dense_zeros;
 use super::{tscale, Kind};
 use crate::chain::Chain;
+use crate::error::Result;
 use crate::kinematics::LinkSums;
 
 /// Relative tolerance of the inertia: eigenvalues within `1e-9 tscale` of zero are "zero".
 pub const INERTIA_TOL: f64 = 1e-9;
 
 /// Orthonormal basis (columns) of the null space of `J` (2 x n), rank decided against
-/// `1e-10 sum L` like a rank-revealing SVD.
-pub fn null_basis(sums: &LinkSums, sum_l: f64) -> DMatrix<f64> {
+/// `1e-10 sum L` like a rank-revealing SVD. Dense (`n^2` entries: checked allocation).
+pub fn null_basis(sums: &LinkSums, sum_l: f64) -> Result<DMatrix<f64>> {
     let n = sums.sx.len();
     // J^T columns: a = -Sy, b = Sx
     let a = DVector::from_iterator(n, sums.sy.iter().map(|v| -v));
@@ -26,8 +28,13 @@ pub fn null_basis(sums: &LinkSums, sum_l: f64) -> DMatrix<f64> {
     let l2 = (det / l1.max(1e-300)).max(0.0);
     let thr = 1e-10 * sum_l.max(1e-300);
     let rank = (l1.sqrt() > thr) as usize + (l2.sqrt() > thr) as usize;
+    let identity = || -> Result<DMatrix<f64>> {
+        let mut m = dense_zeros("the null space of the tip Jacobian", n, n, n)?;
+        m.fill_diagonal(1.0);
+        Ok(m)
+    };
     let basis: DMatrix<f64> = match rank {
-        0 => return DMatrix::identity(n, n),
+        0 => return identity(),
         1 => {
             // dominant right singular vector: J^T u1 with u1 the top eigenvector of J J^T
             let u = if ab != 0.0 {
@@ -48,52 +55,62 @@ pub fn null_basis(sums: &LinkSums, sum_l: f64) -> DMatrix<f64> {
         }
     };
     if rank >= n {
-        return DMatrix::zeros(n, 0);
+        return Ok(DMatrix::zeros(n, 0));
     }
     // full Q of the QR of the range basis; its last n - rank columns span the null space
     let qr = basis.qr();
-    let mut qt = DMatrix::identity(n, n);
+    let mut qt = identity()?;
     qr.q_tr_mul(&mut qt);
-    qt.transpose().columns(rank, n - rank).into_owned()
+    Ok(qt.transpose().columns(rank, n - rank).into_owned())
 }
 
 /// `(Z^T H Z, Z)` at `(q, F)`.
-pub fn reduced_hessian(chain: &Chain, q: &[f64], f: Vector2<f64>) -> (DMatrix<f64>, DMatrix<f64>) {
+pub fn reduced_hessian(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     let sums = LinkSums::new(chain.lengths(), q);
-    let z = null_basis(&sums, chain.total_length());
-    let h = hessian_from(chain, &sums, f);
+    let z = null_basis(&sums, chain.total_length())?;
+    let h = hessian_from(chain, &sums, f)?;
     let hz = &h * &z;
-    (z.transpose() * hz, z)
+    Ok((z.transpose() * hz, z))
 }
 
-pub(crate) fn hessian_from(chain: &Chain, sums: &LinkSums, f: Vector2<f64>) -> DMatrix<f64> {
+/// The Lagrangian Hessian `H = K - fx d2x/dq2 - fy d2y/dq2` (dense, `n^2` entries: checked
+/// allocation).
+pub(crate) fn hessian_from(
+    chain: &Chain,
+    sums: &LinkSums,
+    f: Vector2<f64>,
+) -> Result<DMatrix<f64>> {
     let n = chain.n();
     let k = chain.stiffness();
-    DMatrix::from_fn(n, n, |i, j| {
-        let mx = i.max(j);
-        let v = f.x * sums.sx[mx] + f.y * sums.sy[mx];
-        if i == j {
-            v + k[i]
-        } else {
-            v
+    let mut h = dense_zeros("the Hessian of the energy", n, n, n)?;
+    for j in 0..n {
+        for i in 0..n {
+            let mx = i.max(j);
+            h[(i, j)] = f.x * sums.sx[mx] + f.y * sums.sy[mx];
         }
-    })
+        h[(j, j)] += k[j];
+    }
+    Ok(h)
 }
 
 /// Kind from the eigenvalues of `Z^T H Z` (`n == 2`: `Min`), the lowest eigenvalue and the
 /// direction `Z w` of its eigenvector (zeros when there is no free motion).
-pub fn classify(chain: &Chain, q: &[f64], f: Vector2<f64>) -> (Kind, f64, Vec<f64>) {
+pub fn classify(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<(Kind, f64, Vec<f64>)> {
     let n = chain.n();
     if n == 2 {
-        return (Kind::Min, f64::INFINITY, vec![0.0; n]);
+        return Ok((Kind::Min, f64::INFINITY, vec![0.0; n]));
     }
-    let (hr, z) = reduced_hessian(chain, q, f);
+    let (hr, z) = reduced_hessian(chain, q, f)?;
     if z.ncols() == 0 {
-        return (Kind::Min, f64::INFINITY, vec![0.0; n]);
+        return Ok((Kind::Min, f64::INFINITY, vec![0.0; n]));
     }
     let tol = INERTIA_TOL * tscale(chain, f);
     let Some(eig) = SymmetricEigen::try_new(hr, 1e-15, 10_000) else {
-        return (Kind::Saddle, f64::NAN, vec![0.0; n]);
+        return Ok((Kind::Saddle, f64::NAN, vec![0.0; n]));
     };
     let mut imin = 0;
     for i in 0..eig.eigenvalues.len() {
@@ -110,22 +127,22 @@ pub fn classify(chain: &Chain, q: &[f64], f: Vector2<f64>) -> (Kind, f64, Vec<f6
         Kind::Saddle
     };
     let dir = &z * eig.eigenvectors.column(imin);
-    (kind, w, dir.iter().copied().collect())
+    Ok((kind, w, dir.iter().copied().collect()))
 }
 
 /// True when `Z^T H Z - tol I` has a Cholesky factor (all eigenvalues `> tol`): the cheap
 /// stability test used along curves. Same answer as `classify(..).0 == Min`.
-pub fn is_min(chain: &Chain, q: &[f64], f: Vector2<f64>) -> bool {
+pub fn is_min(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<bool> {
     if chain.n() == 2 {
-        return true;
+        return Ok(true);
     }
-    let (mut hr, z) = reduced_hessian(chain, q, f);
+    let (mut hr, z) = reduced_hessian(chain, q, f)?;
     if z.ncols() == 0 {
-        return true;
+        return Ok(true);
     }
     let tol = INERTIA_TOL * tscale(chain, f);
     for i in 0..hr.nrows() {
         hr[(i, i)] -= tol;
     }
-    hr.cholesky().is_some()
+    Ok(hr.cholesky().is_some())
 }
