@@ -225,3 +225,34 @@ def test_tangent_stiffness_matches_finite_difference_of_loads(case):
             continue  # singular KKT matrix: no tangent
         fd = (b.axial_load[i] - a.axial_load[i]) / (2 * h)
         assert fd == pytest.approx(mid.stiffness[i], rel=1e-5, abs=1e-5)
+
+
+@pytest.mark.parametrize("q0", [(0.375, 0.0, 0.0), (0.0, 0.0, 0.0), (-0.8, 0.0, 0.0)])
+def test_straight_chain_rotated_or_not_bifurcates_on_the_plus_side(q0):
+    # once a flaky case of the test above: a straight chain rotated by 0.375 rad (singular
+    # tangent system at dx = 0) went up the U+ side in Rust and down the U- side in the twin
+    ref = cs.reference
+    L, k = [1, 0.5, 0.90625], [1, 1, 1]
+    chain = cs.Chain(L, k, q0)
+    pc = ref.critical_force((L, k))  # the critical force of the chain along its own axis
+    dxs = np.linspace(0.0, 0.25 * sum(L), 13)
+    mine = cs.force_deflection(chain, dxs)
+    theirs = ref.force_deflection(chain, dxs)
+    for cv in (mine, theirs):
+        assert [e.kind for e in cv.events] == ["bifurcation"]
+        ev = cv.events[0]
+        assert ev.dx == 0.0 and ev.index == 1
+        # the tip force is P_c along the axis: axial_load = -fx = P_c cos(alpha)
+        assert ev.axial_load == pytest.approx(pc * math.cos(q0[0]), rel=1e-12)
+        assert ev.label_after == "U+" and all(lab == "U+" for lab in cv.labels[1:])
+    assert np.allclose(mine.axial_load, theirs.axial_load, rtol=0, atol=1e-8)
+    # the branch starts at that load: rotated, it moves like sqrt(dx) (an asymmetric
+    # bifurcation, infinite initial slope); unrotated, linearly with the closed slope
+    near = cs.force_deflection(chain, [0.0, 1e-10, 4e-10])
+    d1, d2 = near.axial_load[1:] - pc * math.cos(q0[0])
+    if q0[0] != 0.0:
+        assert d2 / d1 == pytest.approx(2.0, rel=1e-3)
+        for cv in (mine, theirs):
+            assert cv.events[0].stiffness_after == math.copysign(math.inf, d1)
+    else:
+        assert abs(d1) < 1e-9 and math.isfinite(mine.events[0].stiffness_after)

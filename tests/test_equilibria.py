@@ -205,3 +205,77 @@ def test_bent_chain_small_dx_keeps_the_unloaded_branch():
     eqs = cs.equilibria(c, 1e-7)
     near = min(eqs, key=lambda e: np.abs(e.angles - c.initial_angles).max())
     assert np.abs(near.angles - c.initial_angles).max() < 1e-3 and near.stable
+
+
+@pytest.mark.parametrize("n, dxs", [(4, [1e-6, 1e-3]), (6, [1e-4, 0.03])])
+def test_reference_small_dx_equilibria_agree_and_tend_to_the_buckling_loads(n, dxs):
+    # the NumPy twin seeds its equilibria from its own buckling modes too: same set as Rust
+    ref = cs.reference
+    c = cs.Chain.uniform(n)
+    loads = sorted(m.load for m in ref.buckling_modes(c).modes)
+    for dx in dxs:
+        theirs = ref.equilibria(c, dx)
+        mine = cs.equilibria(c, dx)
+        assert len(theirs) == len(mine) >= 2 * (n - 1)
+        for e in theirs:
+            m = min(mine, key=lambda x: np.abs(x.angles - e.angles).max())
+            assert np.abs(m.angles - e.angles).max() < 1e-7
+            assert m.axial_load == pytest.approx(e.axial_load, rel=1e-9)
+            assert m.label == e.label and m.kind == e.kind
+        if dx <= 1e-6:
+            got = sorted(e.axial_load for e in theirs)
+            for i, w in enumerate(loads):
+                assert got[2 * i] == pytest.approx(w, rel=1e-5)
+                assert got[2 * i + 1] == pytest.approx(w, rel=1e-5)
+
+
+def test_reference_equilibria_never_empty():
+    with pytest.raises(cs.reference.ConvergenceError, match="equilibria"):
+        cs.reference.equilibria(cs.Chain.uniform(4), 1e-6, grid=3, span=1e-9)
+
+
+_DENSE_AT_1E5 = """
+import json
+import numpy as np
+import chainstiff as cs
+n = 10**5
+bent = cs.Chain(np.ones(n), np.ones(n), np.full(n, 1e-3))
+calls = {
+    "force_deflection(straight)": lambda: cs.force_deflection(cs.Chain.uniform(n), [0.0, 0.1]),
+    "force_deflection(bent)": lambda: cs.force_deflection(bent, [0.0, 0.1]),
+    "tip_stiffness": lambda: cs.tip_stiffness(bent, np.full(n, 1e-3), -0.1, 0.0),
+    "equilibrium_under_force": lambda: cs.equilibrium_under_force(bent, -0.1, 0.0),
+    "force_deflection_curves": lambda: cs.force_deflection_curves(
+        np.ones((1, n)), np.ones((1, n)), None, [0.0, 0.1]),
+}
+out = {}
+for name, f in calls.items():
+    try:
+        f()
+        out[name] = ["no error", ""]
+    except MemoryError as e:
+        out[name] = ["MemoryError", str(e)]
+    except Exception as e:
+        out[name] = [type(e).__name__, str(e)]
+out["alive"] = cs.critical_force(cs.Chain.uniform(4))
+print(json.dumps(out))
+"""
+
+
+def test_dense_equilibrium_paths_at_1e5_links_raise_memory_error_in_a_live_process():
+    # (n + 2)^2 doubles = 80 GB: a MemoryError naming n and the bytes, never an abort
+    import json
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", _DENSE_AT_1E5], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out.pop("alive") == pytest.approx(0.9240275912959031, rel=1e-12)  # paper Table 3
+    for name, (kind, msg) in out.items():
+        # whichever path runs (dense with checked buffers, or an O(n) one) never aborts; a
+        # dense buffer that cannot be had is a MemoryError with n and the bytes
+        if kind != "no error":
+            assert kind == "MemoryError", (name, kind, msg)
+            assert "100000 links" in msg and "bytes" in msg, (name, msg)

@@ -8,6 +8,8 @@ import chainstiff as cs
 import numpy as np
 import pytest
 from _helpers import phi_on_axis, reduced_hessian_eigs
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 TABLE1_U = (-0.3179, 0.0558, 0.3804, 0.3524)
 TABLE1_Z = (-0.2417, 0.6821, -0.7958, 0.5170)
@@ -132,3 +134,104 @@ def test_random_chains_quasi_buckling_is_a_knee_not_a_limit_point():
         q = [e for e in cv.events if e.kind == "quasi-buckling"]
         for a_, b_ in zip(q, q[1:]):
             assert b_.dx - a_.dx > 0.05 * 0.5  # distinct knees
+
+
+# ----------------------------------------------------------------------------------------
+# follow="global": the branch switch located where the energies cross
+# ----------------------------------------------------------------------------------------
+
+
+def test_global_switch_is_located_between_samples_on_table1_z():
+    c = cs.Chain([1] * 4, [1] * 4, TABLE1_Z)
+    a, b = _both(c, 1.2, "global")
+    assert [e.kind for e in a.events] == ["quasi-buckling", "buckling"]
+    _same_events(a, b)
+    assert a.events[1].dx == pytest.approx(b.events[1].dx, abs=1e-10)
+    ev = a.events[1]
+    # not at a sample (0.78 with 121 points, 0.774 with 1201)
+    assert ev.dx == pytest.approx(0.7734582835, abs=1e-9)
+    assert ev.label_before[0] == ev.label_after[0] == "U" and ev.label_before != ev.label_after
+    # at the switch both branches are equilibria at the same tip with the same energy
+    e_before = cs.reference.energy(c, ev.angles_before)
+    e_after = cs.reference.energy(c, ev.angles_after)
+    assert e_before == pytest.approx(e_after, rel=1e-9)
+    for q in (ev.angles_before, ev.angles_after):
+        x, y = cs.reference.tip(c, q)
+        x0, y0 = cs.reference.tip(c, c.initial_angles)
+        assert x0 - x == pytest.approx(ev.dx, abs=1e-11) and y == pytest.approx(y0, abs=1e-11)
+    # the NumPy twin (its own bisection on the energy difference) agrees
+    r = cs.reference.force_deflection(c, np.linspace(0.0, 1.2, 25), "global")
+    assert [e.kind for e in r.events] == ["quasi-buckling", "buckling"]
+    for x, y in zip(r.events, a.events):
+        assert x.dx == pytest.approx(y.dx, abs=1e-6)
+        assert x.axial_load == pytest.approx(y.axial_load, abs=1e-6)
+
+
+# ----------------------------------------------------------------------------------------
+# the bifurcation's stiffness: the initial post-buckling slope
+# ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("k, L", [(1.0, 1.0), (2.5, 1.0), (1e3, 0.01), (1e-6, 50.0)])
+def test_two_link_bifurcation_slope_is_the_closed_form(k, L):
+    # eq. 1-3 at alpha = 0: F = 2kq / (L sin q), Delta = 2L (1 - cos q), so
+    # F = F_C (1 + Delta / (6L) + ...) and dF/dDelta -> F_C / (6L) = k / (3 L^2)
+    import mpmath
+
+    mpmath.mp.dps = 40
+    q, km, Lm = mpmath.mpf("1e-12"), mpmath.mpf(k), mpmath.mpf(L)
+    fd = (2 * km * q / (Lm * mpmath.sin(q)) - 2 * km / Lm) / (2 * Lm * (1 - mpmath.cos(q)))
+    want = k / (3 * L * L)
+    assert float(fd) == pytest.approx(want, rel=1e-9)
+    c = cs.Chain([L, L], [0, k])
+    for impl, m in ((cs, 121), (cs, 1201), (cs.reference, 21)):
+        ev = impl.force_deflection(c, np.linspace(0.0, 0.5 * L, m)).events[0]
+        assert ev.kind == "bifurcation" and ev.axial_load == pytest.approx(2 * k / L, rel=1e-12)
+        assert ev.stiffness_after == pytest.approx(want, rel=1e-8)
+
+
+@pytest.mark.parametrize("n", [3, 4, 6])
+def test_bifurcation_slope_does_not_depend_on_the_sampling(n):
+    c = cs.Chain.uniform(n)
+    a, b = _both(c, 0.3)
+    ref = cs.reference.force_deflection(c, np.linspace(0.0, 0.3, 7)).events[0]
+    for cv in (a, b):
+        assert cv.events[0].stiffness_after == pytest.approx(ref.stiffness_after, rel=1e-7)
+    # and it is the slope of the curve itself near dx = 0
+    d = np.array([0.0, 1e-6, 2e-6])
+    cv = cs.force_deflection(c, d)
+    assert (cv.axial_load[2] - cv.axial_load[1]) / 1e-6 == pytest.approx(ref.stiffness_after,
+                                                                          rel=1e-4)
+
+
+# ----------------------------------------------------------------------------------------
+# Rust against the independent NumPy twin on random bent chains
+# ----------------------------------------------------------------------------------------
+
+
+@st.composite
+def _bent_chain(draw):
+    n = draw(st.integers(3, 6))
+    L = [draw(st.floats(0.5, 1.5)) for _ in range(n)]
+    k = [draw(st.floats(0.5, 2.0)) for _ in range(n)]
+    if draw(st.booleans()):
+        k[0] = 0.0
+    q0 = [draw(st.floats(-0.6, 0.6)) for _ in range(n)]
+    if max(abs(v) for v in q0[1:]) < 0.05:
+        q0[1] = 0.3  # bent: a straight shape is tested separately
+    return cs.Chain(L, k, q0), draw(st.floats(0.15, 0.45)) * sum(L)
+
+
+@settings(max_examples=30, deadline=None)
+@given(_bent_chain())
+def test_events_agree_with_the_reference_on_random_bent_chains(case):
+    chain, dmax = case
+    dxs = np.linspace(0.0, dmax, 31)
+    mine = cs.force_deflection(chain, dxs)
+    theirs = cs.reference.force_deflection(chain, dxs)
+    assert [e.kind for e in mine.events] == [e.kind for e in theirs.events]
+    for x, y in zip(mine.events, theirs.events):
+        assert x.dx == pytest.approx(y.dx, abs=1e-6)
+        assert x.axial_load == pytest.approx(y.axial_load, abs=1e-6)
+        assert x.index == y.index and x.label_after == y.label_after
+    assert np.allclose(mine.axial_load, theirs.axial_load, rtol=0, atol=1e-8)

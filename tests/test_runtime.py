@@ -147,6 +147,10 @@ _LONG_CALLS = {
         "c = cs.Chain(np.ones(n), np.ones(n), rng.uniform(-0.01, 0.01, n))",
         "cs.force_deflection(c, np.linspace(0, 0.5 * n, 201))",
     ),
+    "force_deflection(6 links, follow='global')": (
+        "c = cs.Chain([1] * 6, [1] * 6, [0.2, -0.3, 0.25, -0.1, 0.3, -0.2])",
+        "cs.force_deflection(c, np.linspace(0, 2.0, 2001), follow='global')",
+    ),
     "critical_force(uniform(5000), 'dense')": (
         "c = cs.Chain.uniform(5000)",
         "cs.critical_force(c, 'dense')",

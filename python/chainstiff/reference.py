@@ -900,7 +900,55 @@ def _solve_equilibria(c: _Chain, target: np.ndarray, grid: Optional[int],
         qs, Fs, ok = _kkt_newton(c, target, q)
         if ok:
             found.append((qs, Fs))
+    if n > 2:
+        found.extend(_mode_seeded(c, target))
     return _merge(c, found)
+
+
+def _mode_seeded(c: _Chain, target: np.ndarray) -> List[Tuple[np.ndarray, np.ndarray]]:
+    """Equilibria near the buckling modes, which a grid cannot resolve at small deflections.
+
+    Near the straight shape every equilibrium is a buckling mode ``w`` of load ``P`` at a small
+    amplitude ``a``: the chain shortens by ``a^2 sum_s L_s theta_s^2 / 2``, so ``a`` follows
+    from ``dx`` and Newton starts at ``q0 +- a w`` with ``F = (-P, +- a fy)``.  For a straight
+    chain each of the ``2(n-1)`` branches is also followed by continuation from a deflection
+    small enough for the seed to be accurate (``1e-4 sum L``); for a bent chain the branch of
+    the unloaded shape is followed from ``dx = 0``.
+    """
+    sumL = float(np.sum(c.L))
+    dx = float(_tip(c.L, c.q0)[0] - target[0])
+    straight = bool(np.all(c.q0 == 0.0))
+    out: List[Tuple[np.ndarray, np.ndarray]] = []
+    if not straight:
+        res = _trace_targets(c, c.q0, np.zeros(2), _target(c, 0.0, 0.0), target,
+                             hmin=1e-7 * sumL)
+        if res is not None:
+            out.append(res)
+    try:
+        modes = buckling_modes(c).modes
+    except (ValueError, np.linalg.LinAlgError):
+        return out
+    small = min(dx, 1e-4 * sumL)
+    for mode in modes:
+        w = np.asarray(mode.angles)
+        th = np.cumsum(w)
+        S = max(float(np.dot(c.L, th * th)), 1e-300)
+        for sg in (1.0, -1.0):
+            a = sg * math.sqrt(2.0 * max(dx, 0.0) / S)
+            qs, Fs, ok = _kkt_newton(c, target, c.q0 + a * w,
+                                     np.array([-mode.load, a * mode.transverse_reaction]))
+            if ok:
+                out.append((qs, Fs))
+            if straight and 0.0 < small < dx:
+                a = sg * math.sqrt(2.0 * small / S)
+                ts = _target(c, small, 0.0)
+                q1, F1, ok = _kkt_newton(c, ts, a * w,
+                                         np.array([-mode.load, a * mode.transverse_reaction]))
+                if ok:
+                    res = _trace_targets(c, q1, F1, ts, target, hmin=1e-7 * sumL)
+                    if res is not None:
+                        out.append(res)
+    return out
 
 
 def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int] = None,
@@ -931,6 +979,9 @@ def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int]
     ------
     ValueError
         For ``n > 6`` (use ``force_deflection(follow="stable")``).
+    ConvergenceError
+        No equilibrium found (e.g. an unreachable target), or fewer than the ``2(n - 1)``
+        post-buckling equilibria of a straight chain: never an empty list.
 
     Examples
     --------
@@ -945,6 +996,13 @@ def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int]
         raise ValueError("dx and dy must be finite")
     target = _target(c, dx, dy)
     eqs = [_make_equilibrium(c, q, F) for q, F in _solve_equilibria(c, target, grid, span)]
+    # never silently empty: every reachable target has an energy minimum, and a straight chain
+    # pushed along its axis has its 2(n - 1) post-buckling equilibria
+    want = 2 * (c.n - 1) if (np.all(c.q0 == 0.0) and dx > 0 and dy == 0 and c.n > 2) else 1
+    if len(eqs) < want:
+        raise ConvergenceError(
+            f"found {len(eqs)} of the at least {want} equilibria at dx={dx}, dy={dy}: the grid "
+            "cannot resolve this case; try a finer grid")
     # energy ascending; symmetric twins (equal energy up to roundoff) ordered "+" before "-",
     # then by larger first angle
     escale = max(float(np.max(c.k)) * 1e-9, 1e-300)
