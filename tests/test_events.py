@@ -56,6 +56,10 @@ def test_three_link_z_buckles_where_the_reduced_hessian_is_singular():
     _same_events(a, b, tol=1e-8)
     ev = a.events[0]
     assert ev.dx == pytest.approx(0.0407353, abs=1e-6)
+    # the NumPy twin's own bisection finds the same point
+    r = cs.reference.force_deflection(c, np.linspace(0.0, 1.0, 31)).events
+    assert [e.kind for e in r] == ["buckling"] and r[0].dx == pytest.approx(ev.dx, abs=1e-8)
+    assert r[0].label_after == ev.label_after
     # at the located point the lowest eigenvalue of Z^T H Z is zero (it was 1 at dx = 0)
     fx = -ev.axial_load
     e = min(cs.equilibria(c, ev.dx), key=lambda e: np.abs(e.angles - ev.angles_before).max())

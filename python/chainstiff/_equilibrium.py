@@ -220,10 +220,13 @@ def force_deflection(chain: object, dx_values: npt.ArrayLike, follow: str = "sta
         and energy minimisation on the constraint) and an event is recorded: ``"buckling"``
         when the followed branch goes on as an unstable equilibrium (a bifurcation, e.g. the
         3-link Z shape that then turns into a U), ``"snap"`` when it ends at a fold
-        (snap-through). A straight chain leaves the
-        straight shape along its first buckling mode (``"bifurcation"``, ``dx = 0``, recorded
-        at the first ``dx > 0``, ``axial_load`` = the critical force). ``"global"`` (n <= 6): the
-        lowest-energy equilibrium of :func:`equilibria` at each point.
+        (snap-through). A straight chain (``q0[1:] == 0``, rotated by ``alpha = q0[0]`` or
+        not) leaves the straight shape along its first buckling mode, on the ``+`` side
+        (``"bifurcation"``, ``dx = 0``, recorded at the first ``dx > 0``, ``axial_load`` =
+        the critical force times ``cos(alpha)``, ``stiffness_after`` the initial
+        post-buckling slope). ``"global"`` (n <= 6): the lowest-energy equilibrium of
+        :func:`equilibria` at each point; where it switches branches the event is located
+        where the energies of the two continuous branches cross.
     dy : float
         Transverse tip displacement, constant over the sweep.
     grid, span : optional
@@ -259,6 +262,8 @@ def force_deflection(chain: object, dx_values: npt.ArrayLike, follow: str = "sta
     >>> c = cs.force_deflection(cs.Chain([1, 1], [0, 1]), np.linspace(0.0, 0.5, 11))
     >>> [e.kind for e in c.events], round(c.events[0].axial_load, 6)
     (['bifurcation'], 2.0)
+    >>> round(c.events[0].stiffness_after, 6)  # k / (3 L^2), from eq. 1-3
+    0.333333
     """
     c = _chain(chain)
     f = _follow(follow)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -1409,19 +1409,19 @@ def _segment_events(c: _Chain, pts: List[_Node], dy: float, ratio: float,
             return -v if np.isfinite(v) else np.inf
 
         # maximum of the rate between the neighbouring samples (golden-section search)
-        a, b = pts[max(i - 1, 0)].d, pts[min(i + 1, m - 1)].d
-        x1, x2 = b - golden * (b - a), a + golden * (b - a)
+        lo_g, hi_g = pts[max(i - 1, 0)].d, pts[min(i + 1, m - 1)].d
+        x1, x2 = hi_g - golden * (hi_g - lo_g), lo_g + golden * (hi_g - lo_g)
         f1, f2 = neg_rate(x1), neg_rate(x2)
-        while b - a > tol:
+        while hi_g - lo_g > tol:
             if f1 <= f2:
-                b, x2, f2 = x2, x1, f1
-                x1 = b - golden * (b - a)
+                hi_g, x2, f2 = x2, x1, f1
+                x1 = hi_g - golden * (hi_g - lo_g)
                 f1 = neg_rate(x1)
             else:
-                a, x1, f1 = x1, x2, f2
-                x2 = a + golden * (b - a)
+                lo_g, x1, f1 = x1, x2, f2
+                x2 = lo_g + golden * (hi_g - lo_g)
                 f2 = neg_rate(x2)
-        dstar = 0.5 * (a + b)
+        dstar = 0.5 * (lo_g + hi_g)
         if dstar - lo <= 2.0 * h or hi - dstar <= 2.0 * h:
             continue  # a fall fastest at the branch's end is no knee
         if any(abs(kd - dstar) <= 1e3 * tol for kd in knees):
@@ -1699,17 +1699,24 @@ def force_deflection(chain: object, dx_values: object, follow: str = "stable", *
         ``"stable"``: continuation of the current equilibrium from the unloaded shape (KKT
         tangent predictor, Newton corrector); where it stops being stable the state jumps to
         the nearby stable branch (perturbation along the critical eigenvector and constrained
-        energy minimisation) and an event is recorded.  ``"global"``: the lowest-energy
-        equilibrium of :func:`equilibria` at each point (n <= 6).
+        energy minimisation) and an event is recorded, located on the continuous branch
+        (bisection for the end of the stable branch).  A straight chain (``q0[1:] == 0``)
+        bifurcates at dx = 0 on the ``+`` side of its lowest mode.  ``"global"``: the
+        lowest-energy equilibrium of :func:`equilibria` at each point (n <= 6); a branch switch
+        is located where the energies of the two branches cross.
     dy : float
         Transverse tip displacement, constant over the sweep.
+    quasi_ratio, quasi_window : float
+        The knee criterion (an interior maximum ``dx*`` of the fall rate of the stiffness with
+        ``k_t(dx* - W/2) >= quasi_ratio k_t(dx* + W/2) > 0``, ``W = quasi_window sum L``).
 
     Returns
     -------
     Curve
         Per-point ``dx, dy, fx, fy, axial_load, energy, angles, stiffness`` (``d axial_load /
         d dx`` from the KKT sensitivity; ``inf`` for a straight state), ``stable``, ``labels``
-        and ``events`` ("bifurcation", "buckling", "snap", "quasi-buckling").
+        and ``events`` ("bifurcation", "buckling", "snap", "limit-point", "quasi-buckling"),
+        each located between the samples.
 
     Examples
     --------

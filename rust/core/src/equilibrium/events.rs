@@ -1,12 +1,15 @@
 //! Events on force-deflection curves (DESIGN §4) and their detection rules.
 //!
-//! - `bifurcation`: a straight chain leaves the straight shape (at `dx = 0`, `axial_load` = the
-//!   critical force of the straight chain; recorded at the first point with `dx > 0`).
+//! - `bifurcation`: a straight chain (`q0[1..] == 0`, rotated or not) leaves the straight
+//!   shape (at `dx = 0`, `axial_load` = the critical force times `cos q0[0]`, `stiffness_after`
+//!   the initial post-buckling slope; recorded at the first point with `dx > 0`; see
+//!   [`super::straight`]).
 //! - `buckling` / `snap`: the followed branch stops being stable and the state moves to another
 //!   stable branch; located by bisection on the branch. `buckling` when the branch goes on as
 //!   an unstable equilibrium (an eigenvalue of `Z^T H Z` crosses zero at a bifurcation: the
 //!   3-link Z shape of the paper, which then turns into a U shape), `snap` when it ends at a
-//!   fold in the deflection (snap-through).
+//!   fold in the deflection (snap-through). Under `follow = "global"` the jump is where the
+//!   energies of the two branches cross (root of their difference on the continuous branches).
 //! - `limit-point`: the tangent stiffness of a stable branch falls through zero (a force
 //!   maximum under displacement control; under force control the chain snaps there).
 //! - `quasi-buckling`: a knee of a stable branch (see [`segment_events`] for the criterion).
