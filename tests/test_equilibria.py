@@ -230,8 +230,19 @@ def test_reference_small_dx_equilibria_agree_and_tend_to_the_buckling_loads(n, d
 
 
 def test_reference_equilibria_never_empty():
+    # an unreachable target has no equilibrium: an error, never []
     with pytest.raises(cs.reference.ConvergenceError, match="equilibria"):
-        cs.reference.equilibria(cs.Chain.uniform(4), 1e-6, grid=3, span=1e-9)
+        cs.reference.equilibria(cs.Chain.uniform(4), -0.5)
+
+
+def test_wound_shapes_are_not_reported():
+    # a nearly straight chain pushed far: a mode seed once converged to a shape wound by
+    # thousands of turns (angles ~ 1e4 rad) that the twin did not report
+    c = cs.Chain([1, 1, 1], [1, 1, 1], [0, 0, 1e-7])
+    mine, theirs = cs.equilibria(c, 0.75, grid=181), cs.reference.equilibria(c, 0.75, grid=181)
+    assert len(mine) == len(theirs) == 4
+    for e in mine:
+        assert np.abs(e.angles - c.initial_angles).max() <= 2 * math.pi
 
 
 _DENSE_AT_1E5 = """

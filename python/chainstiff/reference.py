@@ -901,7 +901,10 @@ def _solve_equilibria(c: _Chain, target: np.ndarray, grid: Optional[int],
         if ok:
             found.append((qs, Fs))
     if n > 2:
-        found.extend(_mode_seeded(c, target))
+        # shapes wound by whole turns (a seed far from its mode) are not kept: every joint
+        # within 2 pi of q0, like the grid's range q0 +- pi
+        found.extend((q, F) for q, F in _mode_seeded(c, target)
+                     if float(np.max(np.abs(q - c.q0))) <= 2.0 * math.pi)
     return _merge(c, found)
 
 

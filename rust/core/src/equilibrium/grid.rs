@@ -443,8 +443,13 @@ pub(crate) fn solve_equilibria(
         }
     }
     if n > 2 {
+        // a seed far from its mode may converge to a shape wound by whole turns: only
+        // shapes within 2 pi of q0 in every joint are kept (the grid's own range is q0 ± pi)
+        let q0 = chain.initial_angles();
         for (qs, fs) in mode_seeds(chain, t, p0.x - t.x)? {
-            push(&mut found, qs, fs);
+            if qs.iter().zip(q0).all(|(a, b)| (a - b).abs() <= 2.0 * PI) {
+                push(&mut found, qs, fs);
+            }
         }
     }
     Ok(found)
