@@ -57,7 +57,7 @@ fn dense_sens(
     f: Vector2<f64>,
 ) -> Option<(nalgebra::DMatrix<f64>, nalgebra::Matrix2<f64>)> {
     let n = c.n();
-    let m = kkt::kkt_matrix(c, q, f);
+    let m = kkt::kkt_matrix(c, q, f).ok()?;
     let mut rhs = nalgebra::DMatrix::zeros(n + 2, 2);
     rhs[(n, 0)] = 1.0;
     rhs[(n + 1, 1)] = 1.0;
@@ -157,7 +157,7 @@ fn newton_sensitivities_and_inertia_equal_the_dense_kernels() {
         let q: Vec<f64> = (0..n).map(|_| 2.0 * (r.next() - 0.5)).collect();
         let f = Vector2::new(-3.0 * r.next(), 2.0 * (r.next() - 0.5));
         // inertia and lowest eigenvalue
-        let (kd, wd, _) = reduced::classify(&c, &q, f);
+        let (kd, wd, _) = reduced::classify(&c, &q, f).unwrap();
         let (kb, wb, vb) = bd::classify(&c, &q, f).unwrap();
         assert_eq!(kd, kb, "case {t}");
         assert!(
@@ -211,7 +211,7 @@ fn passive_joints_make_t_singular_but_not_the_kkt_system() {
         assert!((dq[(i, 0)] - bq[0][i]).abs() <= 1e-10);
     }
     assert_eq!(
-        reduced::classify(&c, &q, f).0,
+        reduced::classify(&c, &q, f).unwrap().0,
         bd::classify(&c, &q, f).unwrap().0
     );
 }
