@@ -164,9 +164,12 @@ fn newton_sensitivities_and_inertia_equal_the_dense_kernels() {
             (wd - wb).abs() <= 1e-9 * (1.0 + wd.abs()),
             "case {t}: {wd} vs {wb}"
         );
-        assert_eq!(reduced::is_min(&c, &q, f), bd::is_min(&c, &q, f).unwrap());
+        assert_eq!(
+            reduced::is_min(&c, &q, f).unwrap(),
+            bd::is_min(&c, &q, f).unwrap()
+        );
         // the direction is a unit eigenvector of Z^T H Z lifted: H v - lambda v in range(J^T)
-        let (hr, z) = reduced::reduced_hessian(&c, &q, f);
+        let (hr, z) = reduced::reduced_hessian(&c, &q, f).unwrap();
         let v = nalgebra::DVector::from_vec(vb);
         assert!((v.norm() - 1.0).abs() < 1e-9);
         let w = z.transpose() * &v;
