@@ -12,7 +12,7 @@ from typing import List, Optional, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from . import _core
+from . import _arrays, _core
 from ._results import Curve, Curves, Equilibrium, Event
 
 __all__ = [
@@ -306,7 +306,8 @@ def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
     [4, 4]
     """
     f = _follow(follow)
-    if threads is not None or on_invalid != "raise" or progress or row_offset or np.ndim(dx_values) == 2:
+    if (threads is not None or on_invalid != "raise" or progress or row_offset or np.ndim(dx_values) == 2
+            or _arrays.is_pandas(lengths) or _arrays.is_pandas(stiffness)):
         from ._sweep import force_deflection_rows
 
         return force_deflection_rows(lengths, stiffness, initial_angles, dx_values, f, _float("dy", dy),

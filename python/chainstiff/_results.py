@@ -239,6 +239,16 @@ class Curve:
             f"events: {ev})"
         )
 
+    def to_frame(self):  # type: ignore[no-untyped-def]
+        """Tidy pandas table, one row per point (pandas: ``pip install "chainstiff[io]"``)."""
+        from ._frames import curve_frame
+        return curve_frame(self)
+
+    def events_frame(self):  # type: ignore[no-untyped-def]
+        """Pandas table of the events, one row each: kind, point, dx, axial_load, stiffnesses, labels."""
+        from ._frames import curve_events_frame
+        return curve_events_frame(self)
+
 
 @dataclass(frozen=True, repr=False, eq=False)
 class Curves:
@@ -284,3 +294,13 @@ class Curves:
         m = self.fx.shape[1] if self.fx.ndim == 2 else 0
         n_ev = sum(len(e) for e in self.events)
         return f"Curves(follow={self.follow!r}, {len(self)} chains x {m} points, {n_ev} events)"
+
+    def to_frame(self, index=None):  # type: ignore[no-untyped-def]
+        """Tidy pandas table, one row per chain and point; ``chain`` is the input's index."""
+        from ._frames import curves_frame
+        return curves_frame(self, index)
+
+    def events_frame(self, index=None):  # type: ignore[no-untyped-def]
+        """Pandas table of every chain's events, one row each, with the ``chain`` column."""
+        from ._frames import curves_events_frame
+        return curves_events_frame(self, index)

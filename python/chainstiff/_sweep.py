@@ -57,11 +57,13 @@ def force_deflection_rows(lengths: Any, stiffness: Any, initial_angles: Any, dx_
     labels = [lb for p in parts for lb in p[8]]
     events = [tuple(_event(e) for e in ev) for p in parts for ev in p[9]]
     dx_, dy_, fx, fy, energy, angles, stiff, stable = cat
-    return Curves(
+    from ._frames import keep_index
+
+    return keep_index(Curves(
         dx=dx_, dy=dy_, fx=fx, fy=fy, axial_load=-fx, energy=energy, angles=angles,
         stiffness=stiff, stable=stable, labels=tuple(tuple(lb) for lb in labels),
         events=tuple(events), follow=follow,
-    )
+    ), rows.index)
 
 
 # --------------------------------------------------------------------------------------------

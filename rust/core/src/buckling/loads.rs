@@ -7,7 +7,8 @@
 //!
 //! Each row is solved exactly as a single call of [`super::buckling_modes`] with the same
 //! method and `count` would solve it (the banded solver's loads come from a per-thread
-//! [`Banded`] workspace, whose `j`-th load does not depend on how many are asked for), so
+//! [`Banded`] workspace, whose `j`-th load does not depend on how many are asked for, and
+//! the first mode from a per-thread [`FirstMode`] workspace at that load), so
 //! the numbers do not depend on the number of threads nor on how the rows are split.
 //!
 //! Three policies for a bad row: fail with the first one (lowest index), write NaN for rows
@@ -17,7 +18,7 @@
 
 use rayon::prelude::*;
 
-use super::banded::{self, Banded};
+use super::banded::{Banded, FirstMode};
 use super::batch::{OnInvalid, RowError};
 use super::{buckling_modes, Method, Mode, AUTO_CROSSOVER};
 use crate::chain::{validate, Chain};
@@ -75,9 +76,16 @@ fn resolve(method: Method, n: usize) -> Method {
     }
 }
 
-/// One row: `count` loads into `loads` and, when `first` is given, the first mode.
+/// Per-thread workspaces of the banded path: loads, then the first mode from the first load.
+#[derive(Debug, Default)]
+struct Workspace {
+    loads: Banded,
+    first: FirstMode,
+}
+
+/// One row: `count` loads into `loads` and, when `want_mode`, the first mode.
 fn solve_row(
-    ws: &mut Banded,
+    ws: &mut Workspace,
     method: Method,
     l: &[f64],
     k: &[f64],
@@ -100,13 +108,13 @@ fn solve_row(
     };
     match resolve(method, l.len()) {
         Method::Banded => {
-            let v = ws.loads(l, k, count)?;
+            let v = ws.loads.loads(l, k, count)?;
             fill(loads, &v)?;
             if want_mode {
-                // The first mode of `analysis(.., 1)` is that of `analysis(.., count)`: the
-                // first load and its shape are computed before any later one.
-                let a = banded::analysis(l, k, 1)?;
-                Ok(a.modes.into_iter().next())
+                // The first mode of `analysis(.., count)` is computed from the first load
+                // before any later one, and that load does not depend on `count`: the
+                // shape from `loads[0]` is that of a single `buckling_modes` call.
+                ws.first.mode(l, k, loads[0]).map(Some)
             } else {
                 Ok(None)
             }
@@ -231,8 +239,8 @@ pub fn buckling_loads(
     let token = crate::cancel::current();
     let results: Vec<std::result::Result<Vec<(usize, Error)>, Error>> = tasks
         .into_par_iter()
-        .map_init(Banded::new, |ws, mut t| {
-            let run = |ws: &mut Banded, t: &mut Task<'_>| -> Result<Vec<(usize, Error)>> {
+        .map_init(Workspace::default, |ws, mut t| {
+            let run = |ws: &mut Workspace, t: &mut Task<'_>| -> Result<Vec<(usize, Error)>> {
                 crate::cancel::check()?;
                 let mut errs = Vec::new();
                 let r = t.loads.len() / count;
@@ -339,6 +347,39 @@ mod tests {
         assert!(loads[0] < loads[1] && loads[1] < loads[2]);
         assert_eq!(label, [LABEL_U, LABEL_U]);
         assert_eq!(&signs[..4], b"+---");
+    }
+
+    #[test]
+    fn first_mode_workspace_gives_the_single_call_mode() {
+        // rows of 2..=40 links reusing one workspace in both orders (growing and shrinking
+        // buffers): elastic and passive base, a mechanism (two passive joints), spread data
+        let mut rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+        let mut s = 7u64;
+        let mut r = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in [2usize, 3, 4, 7, 40, 5, 3] {
+            let l: Vec<f64> = (0..n).map(|_| 0.2 + 2.0 * r()).collect();
+            let mut k: Vec<f64> = (0..n).map(|_| 10f64.powf(6.0 * r() - 3.0)).collect();
+            rows.push((l.clone(), k.clone()));
+            k[0] = 0.0;
+            rows.push((l.clone(), k.clone()));
+            if n >= 3 {
+                k[n - 1] = 0.0;
+                rows.push((l, k));
+            }
+        }
+        let mut ws = Workspace::default();
+        for (l, k) in rows.iter().chain(rows.iter().rev()) {
+            let mut load = [0.0];
+            let got = solve_row(&mut ws, Method::Banded, l, k, &mut load, true)
+                .unwrap()
+                .unwrap();
+            let want = super::super::banded::analysis(l, k, 1).unwrap();
+            assert_eq!(load[0], want.critical_force);
+            assert_eq!(got, want.modes[0], "n = {}, k = {k:?}", l.len());
+        }
     }
 
     #[test]
