@@ -316,64 +316,6 @@ pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Buck
     })
 }
 
-/// Reusable workspace for the first mode of many chains in turn: the mode that
-/// [`analysis`]`(l, k, 1)` returns, from the load [`Banded::loads`] already certified, with
-/// no second load solve and the pencil's buffers kept between chains. Same steps as
-/// [`analysis`] for `j = 0` (closed-form mechanism mode at a zero load; else the tridiagonal
-/// shape, the pentadiagonal one as fallback, and the Rayleigh-quotient check), so the same
-/// numbers.
-#[derive(Debug, Clone, Default)]
-pub struct FirstMode {
-    sh: Shapes,
-    q: Vec<f64>,
-}
-
-impl FirstMode {
-    /// An empty workspace.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// The lowest mode of the chain (validated input) whose lowest load is `load`.
-    pub fn mode(&mut self, lengths: &[f64], stiffness: &[f64], load: f64) -> Result<Mode> {
-        let n = lengths.len();
-        let sh = &mut self.sh;
-        sh.setup(lengths, stiffness);
-        self.q.clear();
-        self.q.resize(n, 0.0);
-        let mut mode = if load == 0.0 {
-            if !sh.exact_mechanism_mode(lengths, stiffness, 0) {
-                return Err(fail(n, 0, "a mechanism mode vanished"));
-            }
-            joint_angles(lengths, &sh.x, &mut self.q);
-            make_mode(lengths, stiffness, self.q.clone(), None, load, true)
-        } else {
-            let mut best = None;
-            for tridiagonal in [true, false] {
-                let ok = if tridiagonal {
-                    sh.tridiagonal_shape(lengths, stiffness, 0, load)
-                } else {
-                    sh.shape(lengths, 0, load).is_ok()
-                };
-                if !ok {
-                    continue;
-                }
-                joint_angles(lengths, &sh.x, &mut self.q);
-                let mode = make_mode(lengths, stiffness, self.q.clone(), None, load, true);
-                if (mode.energy_factor - load).abs() <= 1e-6 * load {
-                    best = Some(mode);
-                    break;
-                }
-            }
-            best.ok_or_else(|| fail(n, 4, "the mode shape did not converge"))?
-        };
-        if (mode.energy_factor - load).abs() > 1e-12 * load || !mode.energy_factor.is_finite() {
-            mode.energy_factor = load;
-        }
-        Ok(mode)
-    }
-}
-
 /// Deterministic pseudo-random numbers in `[-1, 1]` (a 64-bit LCG), so that start vectors
 /// and results do not depend on anything but the input.
 fn lcg(state: &mut u64) -> f64 {

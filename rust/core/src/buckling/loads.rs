@@ -8,7 +8,7 @@
 //! Each row is solved exactly as a single call of [`super::buckling_modes`] with the same
 //! method and `count` would solve it (the banded solver's loads come from a per-thread
 //! [`Banded`] workspace, whose `j`-th load does not depend on how many are asked for, and
-//! the first mode from a per-thread [`FirstMode`] workspace at that load), so
+//! the first mode from that load in a per-thread [`FirstShape`] workspace), so
 //! the numbers do not depend on the number of threads nor on how the rows are split.
 //!
 //! Three policies for a bad row: fail with the first one (lowest index), write NaN for rows
@@ -18,11 +18,13 @@
 
 use rayon::prelude::*;
 
-use super::banded::{Banded, FirstMode};
+use super::banded::{self, Banded};
 use super::batch::{OnInvalid, RowError};
+use super::pencil::{energy_factor, joint_angles, transverse_reaction};
 use super::{buckling_modes, Method, Mode, AUTO_CROSSOVER};
 use crate::chain::{validate, Chain};
 use crate::error::{Error, Result};
+use crate::shape;
 
 /// Rows handed to a rayon task at a time (also the cancellation granularity).
 const ROWS_PER_TASK: usize = 256;
@@ -76,11 +78,276 @@ fn resolve(method: Method, n: usize) -> Method {
     }
 }
 
-/// Per-thread workspaces of the banded path: loads, then the first mode from the first load.
+/// LU factorisation with partial pivoting of a tridiagonal matrix into reusable buffers:
+/// step for step the factorisation (LAPACK `dgttrf`/`dgttrs`) that the banded solver's mode
+/// shapes use, so the same numbers, without an allocation per chain.
+#[derive(Debug, Default)]
+struct Tri {
+    l: Vec<f64>,
+    u0: Vec<f64>,
+    u1: Vec<f64>,
+    u2: Vec<f64>,
+    low: Vec<f64>,
+    swap: Vec<bool>,
+}
+
+impl Tri {
+    /// Factors the matrix with diagonal `diag(i)`, sub-diagonal `sub(i)` (row `i + 1`,
+    /// column `i`) and super-diagonal `sup(i)`, `i < m - 1`. False if it is not finite.
+    fn factor(
+        &mut self,
+        m: usize,
+        diag: impl Fn(usize) -> f64,
+        sub: impl Fn(usize) -> f64,
+        sup: impl Fn(usize) -> f64,
+    ) -> bool {
+        for v in [
+            &mut self.l,
+            &mut self.u0,
+            &mut self.u1,
+            &mut self.u2,
+            &mut self.low,
+        ] {
+            v.clear();
+            v.resize(m, 0.0);
+        }
+        self.swap.clear();
+        self.swap.resize(m, false);
+        let mut scale = 0.0f64;
+        for i in 0..m {
+            self.u0[i] = diag(i);
+            scale = scale.max(self.u0[i].abs());
+        }
+        for i in 0..m.saturating_sub(1) {
+            self.low[i] = sub(i);
+            self.u1[i] = sup(i);
+            scale = scale.max(self.low[i].abs()).max(self.u1[i].abs());
+        }
+        let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
+        let (l, u0, u1, u2, low) = (
+            &mut self.l,
+            &mut self.u0,
+            &mut self.u1,
+            &mut self.u2,
+            &self.low,
+        );
+        for i in 0..m.saturating_sub(1) {
+            if low[i].abs() > u0[i].abs() {
+                self.swap[i] = true;
+                let f = u0[i] / low[i];
+                l[i] = f;
+                let (a, b) = (u0[i + 1], u1[i + 1]);
+                u0[i] = low[i];
+                let (old1, old2) = (u1[i], u2[i]);
+                u1[i] = a;
+                u2[i] = b;
+                u0[i + 1] = old1 - f * a;
+                u1[i + 1] = old2 - f * b;
+            } else {
+                if u0[i] == 0.0 {
+                    u0[i] = tiny;
+                }
+                let f = low[i] / u0[i];
+                l[i] = f;
+                u0[i + 1] -= f * u1[i];
+                u1[i + 1] -= f * u2[i];
+            }
+        }
+        if m > 0 && u0[m - 1] == 0.0 {
+            u0[m - 1] = tiny;
+        }
+        u0.iter()
+            .chain(u1.iter())
+            .chain(u2.iter())
+            .all(|v| v.is_finite())
+    }
+
+    fn solve(&self, b: &mut [f64]) {
+        let m = self.u0.len();
+        for i in 0..m.saturating_sub(1) {
+            if self.swap[i] {
+                b.swap(i, i + 1);
+            }
+            b[i + 1] -= self.l[i] * b[i];
+        }
+        for i in (0..m).rev() {
+            let mut v = b[i];
+            if i + 1 < m {
+                v -= self.u1[i] * b[i + 1];
+            }
+            if i + 2 < m {
+                v -= self.u2[i] * b[i + 2];
+            }
+            b[i] = v / self.u0[i];
+        }
+    }
+}
+
+/// Scales `x` to unit max-norm; false when it vanished or is not finite.
+fn normalise(x: &mut [f64]) -> bool {
+    let mx = x.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    if !(mx > 0.0 && mx.is_finite()) {
+        return false;
+    }
+    let s = 1.0 / mx;
+    x.iter_mut().for_each(|v| *v *= s);
+    true
+}
+
+/// Reusable workspace for the first mode of a chain from its certified lowest load `P > 0`,
+/// allocation-free once sized. The banded solver's first shape step for step: node
+/// displacements `y` from the tridiagonal form `(K' T - P I + kappa t e_1^T) y = 0`
+/// (`K' = diag(k_2..k_n)`, `t = T^-1 e_1`, `kappa = k_1 / L_1^2`) by three steps of inverse
+/// iteration (tridiagonal LU with pivoting, Sherman-Morrison for the rank-one term) from the
+/// same deterministic start vector, then `q = Dq y`, `(q, fy)` scaled to unit norm with the
+/// first non-zero angle positive, and the Rayleigh-quotient check (eq. 39 within `1e-6` of
+/// `P`). A row that fails any step (a zero load, a breakdown, the check) takes the general
+/// path, [`banded::analysis`], which then does exactly what a single call does.
+#[derive(Debug, Default)]
+struct FirstShape {
+    t0: Vec<f64>,
+    t1: Vec<f64>,
+    m_lu: Tri,
+    t_lu: Tri,
+    w: Vec<f64>,
+    x: Vec<f64>,
+    /// Joint angles of the mode (unit norm with `fy`).
+    q: Vec<f64>,
+    lateral: Vec<f64>,
+    /// ASCII `+`, `-`, `0` per joint.
+    signs: Vec<u8>,
+    half_waves: usize,
+    label: &'static str,
+}
+
+impl FirstShape {
+    /// The first mode at `load` into `q`, `signs`, `half_waves`, `label`; false when the
+    /// general path must compute it.
+    fn compute(&mut self, lengths: &[f64], stiffness: &[f64], load: f64) -> bool {
+        let n = lengths.len();
+        let m = n - 1;
+        if !(load > 0.0) {
+            return false;
+        }
+        // T = Dt^T diag(L) Dt: t0[i] = 1/L_i + 1/L_{i+1}, t1[i] = -1/L_{i+1}
+        self.t0.clear();
+        self.t1.clear();
+        for i in 0..m {
+            self.t0.push(1.0 / lengths[i] + 1.0 / lengths[i + 1]);
+            if i + 1 < m {
+                self.t1.push(-(1.0 / lengths[i + 1]));
+            }
+        }
+        let (t0, t1, kp) = (&self.t0, &self.t1, &stiffness[1..]);
+        if !self.m_lu.factor(
+            m,
+            |i| kp[i] * t0[i] - load,
+            |i| kp[i + 1] * t1[i],
+            |i| kp[i] * t1[i],
+        ) {
+            return false;
+        }
+        let kappa = stiffness[0] / (lengths[0] * lengths[0]);
+        self.w.clear();
+        self.w.resize(m, 0.0);
+        if kappa > 0.0 {
+            if !self.t_lu.factor(m, |i| t0[i], |i| t1[i], |i| t1[i]) {
+                return false;
+            }
+            self.w[0] = 1.0;
+            self.t_lu.solve(&mut self.w);
+            self.m_lu.solve(&mut self.w);
+        }
+        // start vector of the lowest mode: a half-sine-like bump plus a small deterministic
+        // perturbation (the banded solver's, for mode 0)
+        let total: f64 = lengths.iter().sum();
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut s = 0.0;
+        self.x.clear();
+        for &len in &lengths[..m] {
+            s += len;
+            let bump = s * (total - s) / (total * total);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let r = ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
+            self.x.push(bump + 1e-3 * r);
+        }
+        if !normalise(&mut self.x) {
+            return false;
+        }
+        for _ in 0..3 {
+            self.m_lu.solve(&mut self.x);
+            if kappa > 0.0 {
+                let c = kappa * self.x[0] / (1.0 + kappa * self.w[0]);
+                self.x
+                    .iter_mut()
+                    .zip(&self.w)
+                    .for_each(|(x, wi)| *x -= c * wi);
+            }
+            if !normalise(&mut self.x) {
+                return false;
+            }
+        }
+        self.q.clear();
+        self.q.resize(n, 0.0);
+        joint_angles(lengths, &self.x, &mut self.q);
+        // scaling and descriptors as for every mode (`make_mode`)
+        let q = &mut self.q;
+        let mut fy = transverse_reaction(lengths, stiffness, q, load);
+        let norm = (q.iter().map(|v| v * v).sum::<f64>() + fy * fy).sqrt();
+        let qmax = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+        let first = q
+            .iter()
+            .find(|v| v.abs() > 1e-8 * qmax)
+            .copied()
+            .unwrap_or(1.0);
+        let sc = if first < 0.0 { -1.0 } else { 1.0 } / if norm > 0.0 { norm } else { 1.0 };
+        q.iter_mut().for_each(|v| *v *= sc);
+        fy *= sc;
+        let _ = fy;
+        let ef = energy_factor(lengths, stiffness, q);
+        if !((ef - load).abs() <= 1e-6 * load) {
+            return false;
+        }
+        let (mut theta, mut y) = (0.0, 0.0);
+        self.lateral.clear();
+        for j in 0..n - 1 {
+            theta += q[j];
+            y += lengths[j] * theta;
+            self.lateral.push(y);
+        }
+        self.half_waves = shape::half_waves(&self.lateral);
+        let qm = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+        self.signs.clear();
+        self.signs.extend(q.iter().map(|&v| {
+            if qm == 0.0 || v.abs() <= 1e-8 * qm {
+                b'0'
+            } else if v > 0.0 {
+                b'+'
+            } else {
+                b'-'
+            }
+        }));
+        let text = std::str::from_utf8(&self.signs).unwrap_or("");
+        self.label = shape::label(self.half_waves, text);
+        true
+    }
+}
+
+/// Per-thread workspaces: the banded loads, then the first mode from the first load.
 #[derive(Debug, Default)]
 struct Workspace {
     loads: Banded,
-    first: FirstMode,
+    first: FirstShape,
+}
+
+/// The first mode of a row, written by [`write_first`].
+enum First {
+    None,
+    /// In the workspace's [`FirstShape`].
+    Fast,
+    General(Mode),
 }
 
 /// One row: `count` loads into `loads` and, when `want_mode`, the first mode.
@@ -91,7 +358,7 @@ fn solve_row(
     k: &[f64],
     loads: &mut [f64],
     want_mode: bool,
-) -> Result<Option<Mode>> {
+) -> Result<First> {
     validate(l, k)?;
     let count = loads.len();
     let fill = |loads: &mut [f64], got: &[f64]| -> Result<()> {
@@ -110,23 +377,44 @@ fn solve_row(
         Method::Banded => {
             let v = ws.loads.loads(l, k, count)?;
             fill(loads, &v)?;
-            if want_mode {
-                // The first mode of `analysis(.., count)` is computed from the first load
-                // before any later one, and that load does not depend on `count`: the
-                // shape from `loads[0]` is that of a single `buckling_modes` call.
-                ws.first.mode(l, k, loads[0]).map(Some)
-            } else {
-                Ok(None)
+            if !want_mode {
+                return Ok(First::None);
             }
+            // The first mode of `analysis(.., count)` is computed from the first load before
+            // any later one, and that load does not depend on `count`.
+            if ws.first.compute(l, k, loads[0]) {
+                return Ok(First::Fast);
+            }
+            let a = banded::analysis(l, k, 1)?;
+            Ok(a.modes
+                .into_iter()
+                .next()
+                .map_or(First::None, First::General))
         }
         m => {
             let chain = Chain::new(l.to_vec(), k.to_vec(), None)?;
             let a = buckling_modes(&chain, m, Some(count))?;
             let v: Vec<f64> = a.modes.iter().map(|md| md.load).collect();
             fill(loads, &v)?;
-            Ok(a.modes.into_iter().next())
+            Ok(a.modes
+                .into_iter()
+                .next()
+                .map_or(First::None, First::General))
         }
     }
+}
+
+/// Row `i` of `f` from the row's first mode.
+fn write_first(f: &mut FirstModes<'_>, i: usize, n: usize, ws: &FirstShape, first: First) {
+    let (label, hw, signs, q): (&str, usize, &[u8], &[f64]) = match &first {
+        First::None => return,
+        First::Fast => (ws.label, ws.half_waves, &ws.signs, &ws.q),
+        First::General(m) => (m.label, m.half_waves, m.signs.as_bytes(), &m.angles),
+    };
+    f.label[i] = label_code(label);
+    f.half_waves[i] = hw as u32;
+    f.signs[i * n..(i + 1) * n].copy_from_slice(signs);
+    f.angles[i * n..(i + 1) * n].copy_from_slice(q);
 }
 
 /// The `count` lowest loads of each row of the row-major `(rows, n)` arrays into `loads`
@@ -250,12 +538,9 @@ pub fn buckling_loads(
                     let k = &stiffness[row * n..(row + 1) * n];
                     let out = &mut t.loads[i * count..(i + 1) * count];
                     match solve_row(ws, method, l, k, out, t.first.is_some()) {
-                        Ok(mode) => {
-                            if let (Some(f), Some(m)) = (t.first.as_mut(), mode) {
-                                f.label[i] = label_code(m.label);
-                                f.half_waves[i] = m.half_waves as u32;
-                                f.signs[i * n..(i + 1) * n].copy_from_slice(m.signs.as_bytes());
-                                f.angles[i * n..(i + 1) * n].copy_from_slice(&m.angles);
+                        Ok(first) => {
+                            if let Some(f) = t.first.as_mut() {
+                                write_first(f, i, n, &ws.first, first);
                             }
                         }
                         Err(e) => {
@@ -356,7 +641,9 @@ mod tests {
         let mut rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
         let mut s = 7u64;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for n in [2usize, 3, 4, 7, 40, 5, 3] {
@@ -371,15 +658,34 @@ mod tests {
             }
         }
         let mut ws = Workspace::default();
+        let mut fast_rows = 0;
         for (l, k) in rows.iter().chain(rows.iter().rev()) {
             let mut load = [0.0];
-            let got = solve_row(&mut ws, Method::Banded, l, k, &mut load, true)
-                .unwrap()
-                .unwrap();
-            let want = super::super::banded::analysis(l, k, 1).unwrap();
+            let n = l.len();
+            let got = solve_row(&mut ws, Method::Banded, l, k, &mut load, true).unwrap();
+            let fast = matches!(got, First::Fast);
+            let (mut lab, mut hw, mut sg, mut q) = ([0u8], [0u32], vec![0u8; n], vec![0.0; n]);
+            let mut f = FirstModes {
+                label: &mut lab,
+                half_waves: &mut hw,
+                signs: &mut sg,
+                angles: &mut q,
+            };
+            write_first(&mut f, 0, n, &ws.first, got);
+            let want = banded::analysis(l, k, 1).unwrap();
+            let m = &want.modes[0];
             assert_eq!(load[0], want.critical_force);
-            assert_eq!(got, want.modes[0], "n = {}, k = {k:?}", l.len());
+            fast_rows += usize::from(fast);
+            assert_eq!(q, m.angles, "n = {n}, k = {k:?}");
+            assert_eq!(sg, m.signs.as_bytes());
+            assert_eq!(
+                (lab[0], hw[0] as usize),
+                (label_code(m.label), m.half_waves)
+            );
         }
+        // most rows take the allocation-free path (not the mechanisms, nor a 2-link chain
+        // with a passive base, whose tridiagonal form is exactly singular)
+        assert!(fast_rows >= rows.len(), "{fast_rows} of {}", 2 * rows.len());
     }
 
     #[test]
