@@ -158,27 +158,36 @@ def design_columns(names: List[str], lengths_cols: Optional[List[str]],
 _CORE_INDEX = __import__("re").compile(r"\b(lengths|stiffness)\[(\d+)\]")
 
 
-def _floats_of(col: Any, name: str, errors: dict, lines: np.ndarray) -> np.ndarray:
-    """A pyarrow column as float64 with NaN for empty cells; a cell that is not a number is
-    an error of its row (``errors[row] = message``) and NaN."""
+def _floats_of(col: Any, name: str, errors: dict) -> Any:
+    """``(values, empty)``: a pyarrow column as float64 (NaN where empty) and the mask of its
+    empty (null) cells. A cell that is not a number is an error of its row
+    (``errors[row] = message``) and NaN; a text ``nan`` is a value (which the core rejects by
+    name), not an empty cell."""
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    if pa.types.is_floating(col.type) or pa.types.is_integer(col.type):
-        return np.asarray(pc.cast(col, pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64)
+    if isinstance(col, pa.ChunkedArray):
+        col = col.combine_chunks() if col.num_chunks != 1 else col.chunk(0)
+    empty = np.asarray(col.is_null().to_numpy(zero_copy_only=False), dtype=bool) if col.null_count \
+        else np.zeros(len(col), dtype=bool)
+    if pa.types.is_floating(col.type) or pa.types.is_integer(col.type) or pa.types.is_decimal(col.type):
+        if col.type != pa.float64():
+            col = pc.cast(col, pa.float64())
+        return np.asarray(col.to_numpy(zero_copy_only=False), dtype=np.float64), empty
     try:
-        return np.asarray(pc.cast(col, pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64)
+        return np.asarray(pc.cast(col, pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64), empty
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         pass
     out = np.full(len(col), np.nan)
     for i, v in enumerate(col.to_pylist()):
         if v is None or (isinstance(v, str) and v.strip() == ""):
+            empty[i] = True
             continue
         try:
             out[i] = float(v)
         except (TypeError, ValueError):
             errors.setdefault(i, f"column {name}: not a number: {v!r}")
-    return out
+    return out, empty
 
 
 def _list_rows(col: Any, name: str, errors: dict) -> List[List[float]]:
@@ -215,23 +224,27 @@ def design_matrix(batch: Any, lcols: List[str], kcols: List[str], listed: bool,
             L[i, :len(a)] = a
             K[i, :len(b)] = b
     else:
-        dummy = np.zeros(0, dtype=np.int64)
-        L = np.column_stack([_floats_of(batch.column(c), c, errors, dummy) for c in lcols])
-        K = np.column_stack([_floats_of(batch.column(c), c, errors, dummy) for c in kcols])
-        N = int(L.shape[1])
+        N = len(lcols)
+        L = np.empty((g, N))
+        K = np.empty((g, N))
+        EL = np.empty((g, N), dtype=bool)
+        EK = np.empty((g, N), dtype=bool)
+        for M, E, names_ in ((L, EL, lcols), (K, EK, kcols)):
+            for j, c in enumerate(names_):
+                M[:, j], E[:, j] = _floats_of(batch.column(c), c, errors)
         cols = np.arange(N)
         nL = np.zeros(g, dtype=np.int64)
         nK = np.zeros(g, dtype=np.int64)
-        for M, nn, names_ in ((L, nL, lcols), (K, nK, kcols)):
-            present = ~np.isnan(M)
-            # empty cells and a text "nan" both read as NaN: either one before a filled cell is
-            # an inner gap (an error), after the last filled one it shortens the chain
+        for E, nn, names_ in ((EL, nL, lcols), (EK, nK, kcols)):
+            # only empty cells are absent: one before a filled cell is an inner gap (an
+            # error), after the last filled one it shortens the chain; a NaN is a value
+            present = ~E
             filled = present.any(axis=1)
             nn[:] = np.where(filled, N - np.argmax(present[:, ::-1], axis=1), 0)
-            inner = ~present & (cols[None, :] < nn[:, None])
+            inner = E & (cols[None, :] < nn[:, None])
             for r in np.flatnonzero(inner.any(axis=1)):
                 j = int(np.argmax(inner[r]))
-                errors.setdefault(int(r), f"column {names_[j]} is empty (or NaN) but a later one is filled "
+                errors.setdefault(int(r), f"column {names_[j]} is empty but a later one is filled "
                                           f"(only trailing cells may be left empty)")
     for r in np.flatnonzero(nL != nK):
         errors.setdefault(int(r), f"{nL[r]} lengths but {nK[r]} stiffnesses")
@@ -247,8 +260,8 @@ def solve_block(L: np.ndarray, K: np.ndarray, n: np.ndarray, errors: dict, count
     failures of the solver (invalid values, no convergence) become row errors."""
     g, N = L.shape
     loads = np.full((g, count), np.nan)
-    label = np.full(g, "", dtype=object)
-    signs = np.full(g, "", dtype=object)
+    label = np.full(g, 255, dtype=np.uint8)   # the core's codes: U, Z, ZU; 255 for none
+    signs = np.zeros((g, N), dtype=np.uint8)  # ASCII per joint, NUL past the chain / none
     hw = np.zeros(g, dtype=np.int64)
     q = np.full((g, N), np.nan) if angles else None
     bad = np.zeros(g, dtype=bool)
@@ -262,11 +275,8 @@ def solve_block(L: np.ndarray, K: np.ndarray, n: np.ndarray, errors: dict, count
                                  c, modes, threads, "collect", 0, method)
         loads[rows, :c] = r[0]
         if modes:
-            from ._buckling import _first_modes
-
-            lab, sg = _first_modes(r[1], r[3])
-            label[rows] = lab
-            signs[rows] = sg
+            label[rows] = r[1]
+            signs[rows, :nn] = r[3]
             hw[rows] = r[2]
             if q is not None:
                 q[rows, :nn] = r[4]
@@ -400,6 +410,8 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
     import sys
 
     pa = require_pyarrow()
+    global _LABEL_TEXT
+    _LABEL_TEXT = pa.array(["U", "Z", "ZU", ""], pa.string())
     stderr = stderr or sys.stderr
     threads = _arrays.check_threads(threads)
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
@@ -431,47 +443,62 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
                 take[where] = np.arange(len(pos))
             else:
                 recs, take = pos, np.arange(total)
-            idx = pa.array(take, mask=take < 0)
-            cols = {c: t.column(c).take(idx) for c in t.column_names}
+            if rejected:
+                idx = pa.array(take, mask=take < 0)
+                cols = {c: t.column(c).take(idx) for c in t.column_names}
+            else:
+                cols = {c: t.column(c) for c in t.column_names}
 
-            def spread(v: np.ndarray, fill: Any, take: np.ndarray = take, total: int = total) -> np.ndarray:
+            def spread(v: np.ndarray, fill: Any, take: np.ndarray = take, total: int = total,
+                       rejected: Any = rejected) -> np.ndarray:
+                if not rejected:
+                    return v
                 o = np.full((total,) + v.shape[1:], fill, dtype=v.dtype)
                 o[take >= 0] = v
                 return o
 
-            msgs = np.full(total, "", dtype=object)
-            for i, m in errors.items():
-                msgs[np.flatnonzero(take == i)[0]] = m
+            # messages by row: index 0 is "" (no error); built in Arrow, not per-row objects
+            msg_list = [""]
+            msg_at = np.zeros(total, dtype=np.int32)
+            if errors:
+                where_err = np.searchsorted(recs, pos[np.fromiter(errors, dtype=np.int64)]) if rejected \
+                    else np.fromiter(errors, dtype=np.int64)
+                msg_at[where_err] = np.arange(1, len(errors) + 1)
+                msg_list.extend(errors.values())
             for r, m in rejected:
-                msgs[np.searchsorted(recs, r)] = m
+                msg_list.append(m)
+                msg_at[np.searchsorted(recs, r)] = len(msg_list) - 1
             where_line = lines[recs] if lines is not None else recs
             cols["line" if lines is not None else "row"] = pa.array(where_line, pa.int64())
-            nn = spread(np.where(np.isin(np.arange(len(pos)), list(errors)), 0, n), 0)
-            cols["n"] = pa.array(nn, pa.int64())
+            nn = n.copy()
+            if errors:
+                nn[np.fromiter(errors, dtype=np.int64)] = 0
+            cols["n"] = pa.array(spread(nn, 0), pa.int64())
             ld = spread(res["loads"], np.nan)
             cols["critical_force"] = pa.array(ld[:, 0], pa.float64(), mask=np.isnan(ld[:, 0]))
             for j in range(1, count):
                 cols[f"load{j + 1}"] = pa.array(ld[:, j], pa.float64(), mask=np.isnan(ld[:, j]))
             if modes:
-                cols["label"] = pa.array(spread(res["label"], ""), pa.string())
-                cols["signs"] = pa.array(spread(res["signs"], ""), pa.string())
+                cols["label"] = _LABEL_TEXT.take(pa.array(np.minimum(spread(res["label"], 255), 3)))
+                cols["signs"] = _ascii_rows(spread(res["signs"], 0))
                 hw = spread(res["half_waves"], 0)
                 cols["half_waves"] = pa.array(hw, pa.int64(), mask=hw == 0)
                 if res["angles"] is not None:
                     qa = spread(res["angles"], np.nan)
                     for j in range(qa.shape[1]):
                         cols[f"q{j + 1}"] = pa.array(qa[:, j], pa.float64(), mask=np.isnan(qa[:, j]))
-            cols["error"] = pa.array(msgs, pa.string())
+            cols["error"] = pa.array(msg_list, pa.string()).take(pa.array(msg_at))
             table = pa.table(cols)
-            for i in np.flatnonzero(msgs != ""):
+            for i in np.flatnonzero(msg_at):
                 where = f"{path}:{where_line[i]}" if lines is not None else f"{path}: row {where_line[i]}"
-                print(f"{where}: {msgs[i]}", file=stderr)
-            bad += int((msgs != "").sum())
+                print(f"{where}: {msg_list[msg_at[i]]}", file=stderr)
+            bad += int(np.count_nonzero(msg_at))
             rows_done += total
             if writer is None:
                 schema = table.schema
                 writer, sink = _open_writer(out, tmp, schema, stdout)
-            writer.write_table(table.cast(schema))
+            writer.write_table(table if table.schema.equals(schema) else table.cast(schema))
+            del table, cols, res, L, K, n, t
             if bar is not None:
                 bar.update(total)
         if writer is None:
@@ -496,15 +523,36 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
     return rows_done, bad
 
 
+_LABEL_TEXT: Any = None
+
+
+def _ascii_rows(b: np.ndarray) -> Any:
+    """A pyarrow string array from ``(g, N)`` ASCII bytes, each row up to its first NUL
+    (``""`` for a row of NULs), built from the buffers: no Python string per row."""
+    import pyarrow as pa
+
+    g = b.shape[0]
+    keep = b != 0
+    ends = np.zeros(g + 1, dtype=np.int64)
+    np.cumsum(keep.sum(axis=1), out=ends[1:])
+    data = np.ascontiguousarray(b[keep])
+    arr = pa.LargeStringArray.from_buffers(g, pa.py_buffer(ends), pa.py_buffer(data))
+    return arr.cast(pa.string())
+
+
 def _open_writer(out: Optional[str], tmp: Optional[str], schema: Any, stdout: Any) -> Any:
     import sys
 
+    import pyarrow as pa
     import pyarrow.csv as pcsv
 
     if out is not None and _is_parquet(out):
         import pyarrow.parquet as pq
 
-        w = pq.ParquetWriter(tmp, schema)
+        # dictionary pages for the text columns only (labels, signs, errors, ids): on unique
+        # floats pyarrow would build a dictionary and then give up on it, for every page
+        text = [f.name for f in schema if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)]
+        w = pq.ParquetWriter(tmp, schema, use_dictionary=text or False)
         sink: Any = True
     else:
         sink = open(tmp, "wb") if tmp is not None else (stdout or sys.stdout).buffer
