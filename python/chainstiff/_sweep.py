@@ -70,6 +70,15 @@ def force_deflection_rows(lengths: Any, stiffness: Any, initial_angles: Any, dx_
 # The `chainstiff sweep` engine: columnar read (pyarrow CSV in blocks, or Parquet), batch
 # solve, columnar write through a temporary file renamed into place.
 
+#: Rows solved and written per block: large enough that the per-block Python work is noise,
+#: small enough that a block's arrays stay a few tens of MB.
+BLOCK_ROWS = 1 << 18
+
+#: Bytes per CSV read: the reader reads up to 32 blocks ahead in the background, so this
+#: bounds the read-ahead (64 MB), not the rows per block (see ``_coalesce``).
+CSV_READ_BYTES = 1 << 21
+
+
 _IO_HINT = 'the sweep reads and writes with pyarrow: pip install "chainstiff[io]" (or pyarrow)'
 
 
@@ -81,7 +90,7 @@ def require_pyarrow() -> Any:
     return pyarrow
 
 
-def record_lines(path: str, chunk: int = 1 << 26) -> np.ndarray:
+def record_lines(path: str, chunk: int = 1 << 24) -> np.ndarray:
     """Physical line number (1-based) where each CSV record starts, header first.
 
     A record ends at a newline outside double quotes (quote parity; an escaped ``""`` keeps
@@ -294,7 +303,7 @@ def _is_parquet(path: str) -> bool:
     return path.lower().endswith((".parquet", ".pq"))
 
 
-def read_blocks(path: str, block_bytes: int = 1 << 24) -> Any:
+def read_blocks(path: str, block_bytes: int = CSV_READ_BYTES) -> Any:
     """``(names, iterator of (table, positions, skipped))`` over the designs file in blocks.
 
     CSV (pyarrow's streaming reader: BOM, CRLF, quoted fields and quoted newlines, blank lines
@@ -315,7 +324,7 @@ def read_blocks(path: str, block_bytes: int = 1 << 24) -> Any:
 
         def gen_pq() -> Any:
             start = 0
-            for b in f.iter_batches(batch_size=1 << 18):
+            for b in f.iter_batches(batch_size=BLOCK_ROWS):
                 t = pa.Table.from_batches([b])
                 yield t, np.arange(start, start + t.num_rows), []
                 start += t.num_rows
@@ -373,7 +382,30 @@ def read_blocks(path: str, block_bytes: int = 1 << 24) -> Any:
         pending.extend(skipped)
         if pending:
             yield reader.schema.empty_table(), np.zeros(0, dtype=np.int64), sorted(pending)
-    return names, gen_csv()
+    return names, _coalesce(gen_csv(), BLOCK_ROWS)
+
+
+def _coalesce(blocks: Any, min_rows: int) -> Any:
+    """Joins consecutive ``(table, positions, skipped)`` blocks until each has at least
+    ``min_rows`` rows (the last may have fewer)."""
+    import pyarrow as pa
+
+    tables: List[Any] = []
+    poss: List[np.ndarray] = []
+    rej: List[Any] = []
+    rows = 0
+    for t, pos, skipped in blocks:
+        tables.append(t)
+        poss.append(pos)
+        rej.extend(skipped)
+        rows += t.num_rows + len(skipped)
+        if rows >= min_rows:
+            yield pa.concat_tables(tables).combine_chunks(), np.concatenate(poss), rej
+            tables, poss, rej, rows = [], [], [], 0
+    if tables or rej:
+        if not tables:
+            raise AssertionError("rejected rows without a schema")  # gen_csv always yields a table
+        yield pa.concat_tables(tables).combine_chunks(), np.concatenate(poss), rej
 
 
 def check_output(out: Optional[str]) -> Optional[str]:
@@ -402,7 +434,7 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
               modes: bool = True, angles: bool = False, threads: Optional[int] = None,
               lengths_columns: Optional[List[str]] = None, stiffness_columns: Optional[List[str]] = None,
               progress: bool = False, stderr: Any = None, stdout: Any = None,
-              block_bytes: int = 1 << 24) -> Any:
+              block_bytes: int = CSV_READ_BYTES) -> Any:
     """The ``chainstiff sweep`` command: returns ``(rows, bad)``; writes the results to ``out``
     (CSV, or Parquet for ``.parquet``/``.pq``; stdout CSV when None) through a temporary file
     renamed into place once complete, and one line per bad row to ``stderr``."""
