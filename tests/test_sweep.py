@@ -126,3 +126,37 @@ def test_list_columns_and_blank_line_numbers(tmp_path, capsys):
     assert code == 1 and f"{src}:6: column stiffness" in err
     rows = list(csv.DictReader(out.read_text().splitlines()))
     assert rows[0]["line"] == "4" and float(rows[0]["critical_force"]) == pytest.approx(2.0, rel=1e-14)
+
+
+def test_csv_quotes_only_where_needed(tmp_path, capsys):
+    src = tmp_path / "d.csv"
+    src.write_text('id,L1,L2,L3,k1,k2,k3\nplain,1,1,1,0,1,1\n"a,1",1,1,1,1,1,1\n"q""x",2,2,2,1,1,1\n')
+    out = tmp_path / "o.csv"
+    code, _, _ = run(capsys, "sweep", str(src), "--out", str(out), "--no-progress")
+    assert code == 0
+    text = out.read_text()
+    head, first = text.splitlines()[:2]
+    assert head == "id,L1,L2,L3,k1,k2,k3,line,n,critical_force,label,signs,half_waves,error"
+    assert first.startswith("plain,1,1,1,0,1,1,2,3,1,U,+--,1,"), first  # no quotes at all
+    assert '"a,1"' in text and '"q""x"' in text
+    rows = list(csv.DictReader(text.splitlines(keepends=True)))
+    assert [r["id"] for r in rows] == ["plain", "a,1", 'q"x']
+    want = cs.buckling_modes(cs.Chain([1, 1, 1], [0, 1, 1]), method="banded", count=1)
+    assert float(rows[0]["critical_force"]) == want.critical_force
+    assert [r["label"] for r in rows] == [want.modes[0].label, "U", "U"]
+
+
+def test_text_nan_is_a_value_not_an_empty_cell(tmp_path, capsys):
+    # an empty inner cell is a gap; a text nan is a value the core rejects by name; a
+    # trailing nan does not silently shorten the chain
+    src = tmp_path / "d.csv"
+    src.write_text("L1,L2,L3,k1,k2,k3\n1,nan,1,1,1,1\n1,,1,1,1,1\n1,1,NaN,1,1,\n1,1,,1,1,\n")
+    out = tmp_path / "o.csv"
+    code, _, err = run(capsys, "sweep", str(src), "--out", str(out), "--no-progress")
+    assert code == 1
+    assert f"{src}:2: column L2: lengths[1] must be finite" in err and "empty" not in err.splitlines()[0]
+    assert f"{src}:3: column L2 is empty but a later one is filled" in err
+    assert f"{src}:4: 3 lengths but 2 stiffnesses" in err
+    rows = list(csv.DictReader(out.read_text().splitlines()))
+    assert float(rows[3]["critical_force"]) == pytest.approx(cs.critical_force(cs.Chain([1, 1], [1, 1])), rel=1e-15)
+    assert "3 designs" not in err and "1 designs computed, 3 bad rows" in err

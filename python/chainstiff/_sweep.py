@@ -572,6 +572,55 @@ def _ascii_rows(b: np.ndarray) -> Any:
     return arr.cast(pa.string())
 
 
+class _CsvOut:
+    """CSV rows quoted only where a value needs it (RFC 4180: a delimiter, a quote or a line
+    break), with pyarrow's writer: its ``"needed"`` style quotes every text value and its
+    ``"none"`` style refuses such values, so the header is written here and each block in
+    runs of rows that need no quotes (style ``"none"``) or do (``"needed"``)."""
+
+    #: A block with more runs than this is written in one piece with quoted text.
+    MAX_RUNS = 64
+
+    def __init__(self, sink: Any, schema: Any) -> None:
+        import csv
+        import io
+
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
+
+        self.sink, self.schema = sink, schema
+        self.text = [f.name for f in schema if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)]
+        head = io.StringIO()
+        csv.writer(head, lineterminator="\n").writerow(schema.names)
+        sink.write(head.getvalue().encode("utf-8"))
+        self.plain = pcsv.WriteOptions(include_header=False, quoting_style="none")
+        self.quoted = pcsv.WriteOptions(include_header=False, quoting_style="needed")
+
+    def write_table(self, table: Any) -> None:
+        import pyarrow.compute as pc
+        import pyarrow.csv as pcsv
+
+        need = None
+        for c in self.text:
+            m = pc.fill_null(pc.match_substring_regex(table.column(c), '[,"\r\n]'), False)
+            need = m if need is None else pc.or_(need, m)
+        rows = np.zeros(table.num_rows, dtype=bool) if need is None \
+            else np.asarray(need.to_numpy(zero_copy_only=False), dtype=bool)
+        if not rows.any():
+            pcsv.write_csv(table, self.sink, self.plain)
+            return
+        cuts = np.flatnonzero(np.diff(rows.astype(np.int8))) + 1
+        if len(cuts) + 1 > self.MAX_RUNS:
+            pcsv.write_csv(table, self.sink, self.quoted)
+            return
+        bounds = np.concatenate([[0], cuts, [table.num_rows]])
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            pcsv.write_csv(table.slice(int(a), int(b - a)), self.sink, self.quoted if rows[a] else self.plain)
+
+    def close(self) -> None:
+        self.sink.flush()
+
+
 def _open_writer(out: Optional[str], tmp: Optional[str], schema: Any, stdout: Any) -> Any:
     import sys
 
@@ -588,7 +637,7 @@ def _open_writer(out: Optional[str], tmp: Optional[str], schema: Any, stdout: An
         sink: Any = True
     else:
         sink = open(tmp, "wb") if tmp is not None else (stdout or sys.stdout).buffer
-        w = pcsv.CSVWriter(sink, schema, write_options=pcsv.WriteOptions(quoting_style="needed"))
+        w = _CsvOut(sink, schema)
         if tmp is None:
             sink = None
     return w, sink

@@ -375,8 +375,13 @@ fn solve_row(
     };
     match resolve(method, l.len()) {
         Method::Banded => {
-            let v = ws.loads.loads(l, k, count)?;
-            fill(loads, &v)?;
+            if count == 1 {
+                // the first load of `loads(.., 1)`, without its vector
+                loads[0] = ws.loads.critical_force(l, k)?;
+            } else {
+                let v = ws.loads.loads(l, k, count)?;
+                fill(loads, &v)?;
+            }
             if !want_mode {
                 return Ok(First::None);
             }
