@@ -324,10 +324,13 @@ def read_blocks(path: str, block_bytes: int = CSV_READ_BYTES) -> Any:
 
         def gen_pq() -> Any:
             start = 0
-            for b in f.iter_batches(batch_size=BLOCK_ROWS):
-                t = pa.Table.from_batches([b])
-                yield t, np.arange(start, start + t.num_rows), []
-                start += t.num_rows
+            # one reader per row group: a reader over all of them pre-buffers (and keeps)
+            # every column chunk it has read until the end, the whole file's bytes
+            for rg in range(f.num_row_groups):
+                for b in f.iter_batches(batch_size=BLOCK_ROWS, row_groups=[rg]):
+                    t = pa.Table.from_batches([b])
+                    yield t, np.arange(start, start + t.num_rows), []
+                    start += t.num_rows
         return names, gen_pq()
 
     import pyarrow.csv as pcsv
