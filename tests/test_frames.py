@@ -161,3 +161,19 @@ def test_clear_message_without_pandas(monkeypatch):
     for call in (c.to_frame, c.events_frame, c[0].to_frame, c[0].events_frame):
         with pytest.raises(ImportError, match=r'pip install "chainstiff\[io\]"'):
             call()
+
+
+def test_dask_blocks_name_their_global_rows():
+    dask = pytest.importorskip("dask")
+    da = pytest.importorskip("dask.array")
+    import chainstiff.dask as csd
+
+    L, K, Q, dx = batch()
+    L, K, Q = (np.tile(np.asarray(v), (2, 1)) for v in (L, K, Q))  # 6 rows
+    blocks = csd.force_deflection_curves(da.from_array(L, chunks=(4, 3)), da.from_array(K, chunks=(4, 3)),
+                                         da.from_array(Q, chunks=(4, 3)), dx)
+    with dask.config.set(scheduler="synchronous"):
+        parts = dask.compute(*blocks)
+    frame = pd.concat([p.to_frame() for p in parts], ignore_index=True)
+    direct = cs.force_deflection_curves(L, K, Q, dx).to_frame()
+    pd.testing.assert_frame_equal(frame, direct)

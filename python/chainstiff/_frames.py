@@ -130,7 +130,10 @@ def _index_of(curves: Any, index: Optional[Any]) -> Any:
     if index is not None:
         pd = require_pandas()
         return index if isinstance(index, pd.Index) else pd.Index(index)
-    return getattr(curves, "_index", None)
+    kept = getattr(curves, "_index", None)
+    if kept is not None and not isinstance(kept, require_pandas().Index):
+        kept = require_pandas().Index(kept)  # global row numbers of a block (chainstiff.dask)
+    return kept
 
 
 def keep_index(curves: Any, index: Any) -> Any:

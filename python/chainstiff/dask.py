@@ -118,7 +118,17 @@ def force_deflection_curves(lengths: Any, stiffness: Any, initial_angles: Any, d
     out = []
     for i, (lb, kb, q) in enumerate(zip(Lb, Kb, qb)):
         d = dx if dx.ndim == 1 else dx[offs[i]:offs[i] + L.chunks[0][i]]
-        out.append(dask.delayed(_force_deflection_curves)(
+        out.append(dask.delayed(_curves_block)(
             lb, kb, q, d, follow, threads=threads, on_invalid=on_invalid,
             row_offset=int(offs[i]), **options))
     return out
+
+
+def _curves_block(lb: Any, kb: Any, q: Any, d: Any, follow: str, row_offset: int, **kw: Any) -> Any:
+    """One block's curves; their frames name the global rows (``chain`` column)."""
+    from ._frames import keep_index
+
+    c = _force_deflection_curves(lb, kb, q, d, follow, row_offset=row_offset, **kw)
+    if getattr(c, "_index", None) is None:
+        keep_index(c, range(row_offset, row_offset + len(c)))
+    return c
