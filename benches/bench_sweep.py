@@ -68,11 +68,10 @@ def load():
 
 
 def main() -> None:
+    import chainstiff as cs
     import pyarrow as pa
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
-
-    import chainstiff as cs
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--rows", type=float, default=1e6)
@@ -133,10 +132,9 @@ def main() -> None:
 
     drows = int(a.dask_rows)
     if drows:
+        import chainstiff.dask as csd
         import dask
         import dask.array as da
-
-        import chainstiff.dask as csd
 
         Ld, Kd = designs(drows, seed=2)
         direct = best(lambda: cs.critical_forces(Ld, Kd), rep)

@@ -12,7 +12,7 @@ optional dependency (``pip install "chainstiff[io]"``).
 
 from __future__ import annotations
 
-from typing import Any, List, Optional, Sequence
+from typing import Any, Iterable, List, Optional, Sequence
 
 import numpy as np
 
@@ -36,7 +36,7 @@ def require_pandas() -> Any:
     return pandas
 
 
-def _strings(values: Sequence[str]) -> np.ndarray:
+def _strings(values: Iterable[str]) -> np.ndarray:
     return np.array(list(values), dtype=object)
 
 

@@ -628,7 +628,6 @@ def _open_writer(out: Optional[str], tmp: Optional[str], schema: Any, stdout: An
     import sys
 
     import pyarrow as pa
-    import pyarrow.csv as pcsv
 
     if out is not None and _is_parquet(out):
         import pyarrow.parquet as pq
