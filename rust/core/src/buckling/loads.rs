@@ -226,7 +226,8 @@ impl FirstShape {
     fn compute(&mut self, lengths: &[f64], stiffness: &[f64], load: f64) -> bool {
         let n = lengths.len();
         let m = n - 1;
-        if !(load > 0.0) {
+        let positive = load > 0.0; // false for NaN too
+        if !positive {
             return false;
         }
         // T = Dt^T diag(L) Dt: t0[i] = 1/L_i + 1/L_{i+1}, t1[i] = -1/L_{i+1}
@@ -307,7 +308,8 @@ impl FirstShape {
         fy *= sc;
         let _ = fy;
         let ef = energy_factor(lengths, stiffness, q);
-        if !((ef - load).abs() <= 1e-6 * load) {
+        let matches = (ef - load).abs() <= 1e-6 * load; // false for NaN too
+        if !matches {
             return false;
         }
         let (mut theta, mut y) = (0.0, 0.0);
