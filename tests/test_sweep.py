@@ -160,3 +160,46 @@ def test_text_nan_is_a_value_not_an_empty_cell(tmp_path, capsys):
     rows = list(csv.DictReader(out.read_text().splitlines()))
     assert float(rows[3]["critical_force"]) == pytest.approx(cs.critical_force(cs.Chain([1, 1], [1, 1])), rel=1e-15)
     assert "3 designs" not in err and "1 designs computed, 3 bad rows" in err
+
+
+def test_blocks_do_not_change_the_output(tmp_path, monkeypatch):
+    # tiny reads and tiny blocks (rows rejected by the parser falling in any block, quoted
+    # newlines across read boundaries) give the file that one block gives
+    import io
+
+    import chainstiff._sweep as sw
+
+    src = tmp_path / "d.csv"
+    src.write_bytes((MESSY + MESSY.replace("\ufeffid,L1,L2,L3,k1,k2,k3\r\n", "") * 3).encode("utf-8"))
+    outs = []
+    for block_rows, block_bytes in ((1 << 18, 1 << 21), (3, 64), (1, 100)):
+        monkeypatch.setattr(sw, "BLOCK_ROWS", block_rows)
+        out = tmp_path / f"o{block_rows}.csv"
+        err = io.StringIO()
+        rows, bad = sw.run_sweep(str(src), str(out), method="dense", block_bytes=block_bytes, stderr=err)
+        outs.append((out.read_bytes(), err.getvalue(), rows, bad))
+    assert outs[0][2:] == (32, 24)
+    assert outs[1] == outs[0] and outs[2] == outs[0]
+
+
+def test_parquet_row_groups_are_read_one_at_a_time(tmp_path, capsys):
+    import pyarrow.parquet as pq
+
+    rng = np.random.default_rng(3)
+    L, K = rng.uniform(0.5, 2, (1000, 3)), rng.uniform(0.1, 10, (1000, 3))
+    t = pa.table({**{f"L{j + 1}": L[:, j] for j in range(3)}, **{f"k{j + 1}": K[:, j] for j in range(3)}})
+    src = tmp_path / "d.parquet"
+    pq.write_table(t, src, row_group_size=300)
+    import chainstiff._sweep as sw
+
+    _, blocks = sw.read_blocks(str(src))
+    sizes = [b[0].num_rows for b in blocks]
+    assert sizes == [300, 300, 300, 100]
+    out = tmp_path / "o.parquet"
+    code, _, _ = run(capsys, "sweep", str(src), "--out", str(out), "--no-progress")
+    assert code == 0
+    r = pq.read_table(out)
+    np.testing.assert_array_equal(r["critical_force"].to_numpy(), cs.critical_forces(L, K))
+    assert r["row"].to_pylist() == list(range(1000))
+    lab = cs.buckling_loads(L, K, labels=True)
+    assert r["label"].to_pylist() == list(lab[1]) and r["signs"].to_pylist() == list(lab[2])

@@ -337,9 +337,13 @@ def read_blocks(path: str, block_bytes: int = CSV_READ_BYTES) -> Any:
 
     try:
         with open(path, "rb") as fh:
-            head = fh.read(1 << 16)
+            head = fh.read(1 << 20)
     except OSError as e:
         raise ValueError(f"cannot read {path}: {e.strerror}") from None
+    # pyarrow needs every record inside one read: reads of 8x the longest line of the first
+    # MB (at least block_bytes), 64 MB when not even one line ends there (very long chains)
+    cut = head.split(b"\n")[:-1]
+    block_bytes = max(block_bytes, 8 * max(len(c) for c in cut)) if len(cut) >= 2 else max(block_bytes, 1 << 26)
     text = head.decode("utf-8-sig", errors="replace").lstrip("\r\n")
     first: List[str] = next(iter(__import__("csv").reader([text.splitlines()[0] if text else ""])), [])
     names = [c.strip() for c in first]

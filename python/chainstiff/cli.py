@@ -228,7 +228,10 @@ EPILOG = {
     "  chainstiff sweep designs.parquet --out results.parquet --count 2\n\n"
     "designs.csv has a header with columns L1..Ln and k1..kn (a shorter chain leaves its\n"
     "trailing cells empty), or columns 'lengths' and 'stiffness' with ';'-separated lists.\n"
-    "Every input column is kept in the output. Exit status 1 when any row failed.",
+    "Only empty cells are absent (an empty cell before a filled one is an error of its row);\n"
+    "a 'nan' is a value, and an error. Every input column is kept in the output, CSV fields\n"
+    "are quoted only where needed, and the file is streamed in blocks of 262,144 rows, so\n"
+    "memory does not grow with its length. Exit status 1 when any row failed.",
     "demo": "example:\n  chainstiff demo --out ./chainstiff-demo",
 }
 
