@@ -29,11 +29,15 @@ def best(f, repeat=2):
 
 
 def cli_run(argv):
-    """Wall time (inside the process, imports included) and peak RSS (MB) of a CLI run."""
-    code = ("import resource, runpy, sys, time; sys.argv = %r; t = time.perf_counter()\n"
+    """Wall time (inside the process, imports included) and peak RSS (MB) of a CLI run.
+
+    The peak is the process's VmHWM: ``ru_maxrss`` would count the bench process it was
+    forked from, which Linux keeps across exec."""
+    code = ("import runpy, sys, time; sys.argv = %r; t = time.perf_counter()\n"
             "try:\n    runpy.run_module('chainstiff', run_name='__main__')\n"
             "except SystemExit:\n    pass\n"
-            "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+            "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')][0].split()[1]\n"
+            "print(time.perf_counter() - t, int(hwm) / 1024)"
             % (["chainstiff"] + argv,))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     t, rss = out.stdout.split()[-2:]
