@@ -340,6 +340,16 @@ class Curve(_Value):
             f"events: {ev})"
         )
 
+    def to_frame(self):  # type: ignore[no-untyped-def]
+        """Tidy pandas table, one row per point (pandas: ``pip install "chainstiff[io]"``)."""
+        from ._frames import curve_frame
+        return curve_frame(self)
+
+    def events_frame(self):  # type: ignore[no-untyped-def]
+        """Pandas table of the events, one row each: kind, point, dx, axial_load, stiffnesses, labels."""
+        from ._frames import curve_events_frame
+        return curve_events_frame(self)
+
 
 @dataclass(frozen=True, repr=False, eq=False)
 class Curves(_Value):
@@ -422,3 +432,13 @@ class Curves(_Value):
         hi = _g(float(np.nanmax(self.axial_load))) if finite else "-"
         return (f"Curves(follow={self.follow!r}, {len(self)} chains x {m} points, axial_load {lo} to {hi}, "
                 f"events: {self._event_counts()})")
+
+    def to_frame(self, index=None):  # type: ignore[no-untyped-def]
+        """Tidy pandas table, one row per chain and point; ``chain`` is the input's index."""
+        from ._frames import curves_frame
+        return curves_frame(self, index)
+
+    def events_frame(self, index=None):  # type: ignore[no-untyped-def]
+        """Pandas table of every chain's events, one row each, with the ``chain`` column."""
+        from ._frames import curves_events_frame
+        return curves_events_frame(self, index)
