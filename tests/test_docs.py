@@ -1,8 +1,10 @@
-"""The documentation matches the code: every ``python`` block of the user guide runs against the
-installed package, and every signature in the API reference is the function's real signature."""
+"""The documentation matches the code: every example of the pages runs as a doctest against the
+installed package and its shown output is compared, the README's example runs and its outputs are
+asserted, and every signature in the API reference is the function's real signature."""
 
 from __future__ import annotations
 
+import doctest
 import inspect
 import re
 from pathlib import Path
@@ -17,20 +19,66 @@ def _blocks(text: str) -> list:
     return re.findall(r"```python\n(.*?)```", text, flags=re.S)
 
 
-def test_user_guide_examples_run(tmp_path, monkeypatch):
+def _pycon(text: str) -> list:
+    return re.findall(r"```pycon\n(.*?)```", text, flags=re.S)
+
+
+# The pages whose examples are doctests: every ```pycon block of a page runs in one namespace, in
+# order, and each shown output must match (ELLIPSIS, NORMALIZE_WHITESPACE), so a wrong number in
+# the docs fails here.
+DOCTEST_PAGES = {"guide.md": 15}
+DOCTEST_FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+
+
+def _run_page(page: str) -> doctest.TestResults:
+    blocks = _pycon((DOCS / page).read_text())
+    test = doctest.DocTestParser().get_doctest("\n".join(blocks), {}, page, str(DOCS / page), 0)
+    runner = doctest.DocTestRunner(optionflags=DOCTEST_FLAGS)
+    out: list = []
+    try:
+        runner.run(test, out=out.append, clear_globs=True)
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close("all")
+    if runner.failures:
+        pytest.fail(f"{page}: {runner.failures} of {runner.tries} examples failed\n" + "".join(out))
+    return runner.summarize(verbose=False)
+
+
+@pytest.mark.parametrize("page", sorted(DOCTEST_PAGES))
+def test_page_examples_and_outputs(page, tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     import matplotlib
 
     matplotlib.use("Agg")
+    if page == "dask.md":
+        pytest.importorskip("dask.distributed")
     monkeypatch.chdir(tmp_path)
-    blocks = _blocks((DOCS / "guide.md").read_text())
-    assert len(blocks) >= 10
-    namespace: dict = {}
-    for i, block in enumerate(blocks):
-        try:
-            exec(compile(block, f"guide.md block {i}", "exec"), namespace)
-        except Exception as e:  # pragma: no cover - the message is the test's output
-            pytest.fail(f"guide.md python block {i} failed: {type(e).__name__}: {e}\n{block}")
+    text = (DOCS / page).read_text()
+    assert len(_pycon(text)) >= DOCTEST_PAGES[page], f"{page} lost its examples"
+    assert not re.search(r"```python\n>>>", text)
+    results = _run_page(page)
+    assert results.attempted >= DOCTEST_PAGES[page] and results.failed == 0
+
+
+def test_no_untested_python_examples():
+    """The pages' code is doctest (```pycon); ```python is left only for the API reference's
+    signature blocks, which test_api_reference_signatures_match_the_functions checks."""
+    for page in DOCTEST_PAGES:
+        for block in _blocks((DOCS / page).read_text()):
+            first = block.strip().splitlines()[0]
+            signature = re.match(r"(cs|csp)\.[A-Za-z_.]+\(.*\)\s*(->.*)?$", first)
+            assert page == "api.md" and signature, f"{page}: a python block that is not tested\n{block}"
+
+
+def test_doctest_catches_a_wrong_output(tmp_path):
+    """The runner compares outputs: a page with a wrong number fails."""
+    bad = "```pycon\n>>> import chainstiff as cs\n>>> round(cs.critical_force(cs.Chain.uniform(4)), 5)\n0.92404\n```\n"
+    test = doctest.DocTestParser().get_doctest("\n".join(_pycon(bad)), {}, "bad", "bad", 0)
+    runner = doctest.DocTestRunner(optionflags=DOCTEST_FLAGS)
+    runner.run(test, out=lambda s: None)
+    assert runner.failures == 1 and runner.tries == 2
 
 
 def test_readme_example_runs(tmp_path, monkeypatch):
