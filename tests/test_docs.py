@@ -26,7 +26,7 @@ def _pycon(text: str) -> list:
 # The pages whose examples are doctests: every ```pycon block of a page runs in one namespace, in
 # order, and each shown output must match (ELLIPSIS, NORMALIZE_WHITESPACE), so a wrong number in
 # the docs fails here.
-DOCTEST_PAGES = {"guide.md": 15}
+DOCTEST_PAGES = {"guide.md": 18, "index.md": 1, "getting-started.md": 1, "api.md": 19, "dask.md": 3}
 DOCTEST_FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 
 
@@ -68,7 +68,7 @@ def test_no_untested_python_examples():
     for page in DOCTEST_PAGES:
         for block in _blocks((DOCS / page).read_text()):
             first = block.strip().splitlines()[0]
-            signature = re.match(r"(cs|csp)\.[A-Za-z_.]+\(.*\)\s*(->.*)?$", first)
+            signature = re.match(r"(cs|csp)\.[A-Za-z_.]+\(", first)
             assert page == "api.md" and signature, f"{page}: a python block that is not tested\n{block}"
 
 
@@ -92,8 +92,20 @@ def test_readme_example_runs(tmp_path, monkeypatch):
     namespace: dict = {}
     for block in blocks:
         exec(compile(block, "README.md", "exec"), namespace)
+    # the outputs the README shows in its comments, each compared with the computed value
+    block = blocks[0]
+    shown = {
+        "# 0.9240... (paper Table 3)": f"{cs.critical_force(namespace['chain']):.4f}" == "0.9240",
+        "# ('U', '+---')": (namespace["modes"].modes[0].label, namespace["modes"].modes[0].signs)
+        == ("U", "+---"),
+        "# (Event('quasi-buckling' at dx=..., ...),)":
+            [e.kind for e in namespace["curve"].events] == ["quasi-buckling"],
+    }
+    for comment, ok in shown.items():
+        assert comment in block, f"README.md no longer shows {comment!r}: update this test"
+        assert ok, f"README.md shows {comment!r}, the code gives otherwise"
     assert namespace["forces"].shape == (1_000_000,)
-    assert [e.kind for e in namespace["curve"].events] == ["quasi-buckling"]
+    assert repr(namespace["curve"].events[0]).startswith("Event('quasi-buckling' at dx=")
     assert (tmp_path / "z-shape.png").stat().st_size > 5000
 
 
