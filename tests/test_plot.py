@@ -2,7 +2,7 @@
 
 Inputs are hand-built result containers with analytic values (the three-link U branch
 ``q = (phi, -phi, -phi)``, ``-fx = k phi / (L sin phi)``, paper eq. 15; the four-link buckling
-pencil of DESIGN §2) and, where it already works, :mod:`chainstiff.reference`.
+pencil of the theory page, section 2) and, where it already works, :mod:`chainstiff.reference`.
 """
 
 from __future__ import annotations
@@ -179,6 +179,23 @@ def test_curve_unstable_segments_and_events(tmp_path):
     save_png(fig, tmp_path / "curve_events.png")
 
 
+def test_event_and_shape_labels_are_readable():
+    """Shape changes are drawn as "Z\u2212 to U+" (a true minus sign and words), never as the
+    hyphen-arrow run "Z-\u2192U+"; sign patterns in the mode legend use minus signs too."""
+    fig, ax = cp.curve(make_curve())
+    texts = [t.get_text() for t in ax.texts if t.get_gid() == cp.GID_EVENT_TEXT]
+    assert "snap (Z\u2212 to U+)" in texts
+    assert "bifurcation (straight to U+)" in texts
+    assert not any("\u2192" in t or "-" in t.split("(")[-1] for t in texts)
+    assert cp._transition_label("ZU-", "U-") == "ZU\u2212 to U\u2212"
+    a, L = pencil_analysis(4)
+    fig, ax = cp.modes(a, L)
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("(+\u2212\u2212\u2212)" in s for s in legend), legend
+    # the labels render: the minus sign is in matplotlib's default font
+    fig.canvas.draw()
+
+
 def test_curve_hide_events_and_fy(tmp_path):
     fig, ax = cp.curve(make_curve(), y="fy", show_events=False)
     assert not lines_with(ax, cp.GID_EVENT)
@@ -234,7 +251,7 @@ def test_shapes(tmp_path):
 def test_shapes_single_and_equilibrium_labels(tmp_path):
     _, eqs = equilibria3()
     fig, ax = cp.shapes(CHAIN3, eqs)
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["U+", "U-"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["U+", "U\u2212"]
     fig, ax = cp.shapes(CHAIN3, np.zeros(3))
     assert len(lines_with(ax, cp.GID_LINKS)) == 1
     with pytest.raises(ValueError):
@@ -309,7 +326,7 @@ def test_energy_map_three_links(tmp_path):
     marks = lines_with(ax, cp.GID_EQUILIBRIUM)
     assert len(marks) == 2
     assert all(m.get_markerfacecolor() == "black" for m in marks)
-    assert {t.get_text() for t in ax.texts if t.get_gid() == cp.GID_EQ_TEXT} == {"U+", "U-"}
+    assert {t.get_text() for t in ax.texts if t.get_gid() == cp.GID_EQ_TEXT} == {"U+", "U\u2212"}
     save_png(fig, tmp_path / "energy3.png")
 
 

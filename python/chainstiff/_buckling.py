@@ -1,4 +1,4 @@
-"""Straight-chain buckling: critical force and buckling modes (DESIGN §2, paper section 4).
+"""Straight-chain buckling: critical force and buckling modes (theory §2 of the docs, paper section 4).
 
 Thin wrappers over the Rust core (:mod:`chainstiff._core`); the core validates, the wrappers
 only build the result objects and drive the batch in chunks.

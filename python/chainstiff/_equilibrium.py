@@ -1,4 +1,4 @@
-"""Equilibria, force control, tip stiffness and force-deflection curves (DESIGN §3-4).
+"""Equilibria, force control, tip stiffness and force-deflection curves (theory §3-5 of the docs).
 
 Thin wrappers over the Rust core (:mod:`chainstiff._core`): the core validates and computes,
 this module only builds the result objects of :mod:`chainstiff._results`.

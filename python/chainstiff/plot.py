@@ -141,6 +141,20 @@ def _tip(lengths: np.ndarray, q: np.ndarray) -> Tuple[float, float]:
     return float(np.sum(lengths * np.cos(theta))), float(np.sum(lengths * np.sin(theta)))
 
 
+_MINUS = "\u2212"  # the typographic minus sign; "-" in a label reads as a hyphen
+
+
+def _readable_label(label: str) -> str:
+    """A shape label or sign pattern as drawn: ``"Z-"`` -> ``"Z−"``, ``"+--"`` ->
+    ``"+−−"`` (a true minus sign, which a hyphen next to an arrow is not)."""
+    return str(label).replace("-", _MINUS)
+
+
+def _transition_label(before: str, after: str) -> str:
+    """The shape change at an event as drawn: ``("Z-", "U-")`` -> ``"Z− to U−"``."""
+    return f"{_readable_label(before)} to {_readable_label(after)}"
+
+
 def _legend(ax: Any, **kwargs: Any) -> None:
     """(Re)build the legend with one entry per distinct label."""
     handles, labels = ax.get_legend_handles_labels()
@@ -260,7 +274,7 @@ def curve(
             )
             text = e.kind
             if getattr(e, "label_before", "") and getattr(e, "label_after", ""):
-                text += f" ({e.label_before}\u2192{e.label_after})"
+                text += f" ({_transition_label(e.label_before, e.label_after)})"
             ax.annotate(
                 text, (e.dx, ye), xytext=(7, -13), textcoords="offset points", fontsize=8,
                 color="0.15", gid=GID_EVENT_TEXT,
@@ -336,7 +350,7 @@ def _angle_items(angles_list: Any, n: int) -> Tuple[List[np.ndarray], List[Optio
     for it in items:
         if hasattr(it, "angles"):
             q = np.asarray(it.angles, dtype=float)
-            names.append(getattr(it, "label", None) or None)
+            names.append(_readable_label(getattr(it, "label", "")) or None)
         else:
             q = np.asarray(it, dtype=float)
             names.append(None)
@@ -509,7 +523,7 @@ def modes(
             if peak > 0:
                 yv = yv / peak
         stable = bool(getattr(md, "stable", i == 0))
-        lab = f"#{i + 1} {md.label} ({md.signs}), load {md.load:.4g}"
+        lab = f"#{i + 1} {md.label} ({_readable_label(md.signs)}), load {md.load:.4g}"
         ax.plot(s, yv, marker="o", markersize=4, linewidth=1.8 if stable else 1.3,
                 linestyle="-" if stable else "--", label=lab, gid=GID_MODE)
     ax.axhline(0.0, color="0.6", linewidth=0.6, zorder=0)
@@ -659,7 +673,7 @@ def energy_map(
             qe = np.asarray(e.angles, dtype=float)
             ax.plot([qe[0]], [e.energy], linestyle="none", markersize=8, markeredgewidth=1.3,
                     zorder=5, gid=GID_EQUILIBRIUM, label="_nolegend_", **_eq_style(e))
-            ax.annotate(e.label, (qe[0], e.energy), xytext=(5, 6), textcoords="offset points",
+            ax.annotate(_readable_label(e.label), (qe[0], e.energy), xytext=(5, 6), textcoords="offset points",
                         fontsize=8, gid=GID_EQ_TEXT)
         ax.set_xlabel(r"first joint angle $q_1$ (rad)")
         ax.set_ylabel(r"strain energy $E$")
@@ -695,7 +709,7 @@ def energy_map(
             continue  # on the other elbow sheet: not on this map
         ax.plot([qe[0]], [qe[1]], linestyle="none", markersize=9, markeredgewidth=1.4,
                 zorder=5, gid=GID_EQUILIBRIUM, label="_nolegend_", **_eq_style(e))
-        ax.annotate(e.label, (qe[0], qe[1]), xytext=(6, 6), textcoords="offset points",
+        ax.annotate(_readable_label(e.label), (qe[0], qe[1]), xytext=(6, 6), textcoords="offset points",
                     fontsize=9, fontweight="bold", gid=GID_EQ_TEXT,
                     path_effects=[patheffects.withStroke(linewidth=2.5, foreground="white")])
     ax.set_xlabel(r"$q_1$ (rad)")

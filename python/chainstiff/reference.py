@@ -4,7 +4,7 @@ This module is an independent twin of the Rust engine: it shares no numeric code
 is what property tests and benchmarks compare the engine against.  It only depends on NumPy
 and on the plain result containers of :mod:`chainstiff._results`.
 
-Conventions follow ``DESIGN.md`` (equation numbers are the paper's, Zhao, Klimchik,
+Conventions are those of the docs' theory page, ``docs/theory.md`` (equation numbers are the paper's, Zhao, Klimchik,
 Pashkevich, Chablat, *Non-linear stiffness behavior of planar serial robotic manipulators*):
 
 * ``q`` are relative joint angles, ``theta_j = q_1 + ... + q_j`` absolute link angles, the tip
@@ -388,7 +388,7 @@ def _equilibrium_label(c: _Chain, q: np.ndarray) -> str:
 
 
 def _pencils(L: np.ndarray, k: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Batched pencil ``P y = lambda T y`` in node lateral displacements (DESIGN §2).
+    """Batched pencil ``P y = lambda T y`` in node lateral displacements (theory §2.2).
 
     ``L``, ``k`` are (B, n).  Returns ``P``, ``T`` (B, n-1, n-1) and ``Dt``, ``Dq`` (B, n, n-1)
     with ``theta = Dt y`` and ``q = Dq y``.
@@ -540,7 +540,7 @@ def _resolve_method(method: str) -> str:
 
 
 def buckling_modes(chain: object, method: str = "auto", count: Optional[int] = None) -> BucklingAnalysis:
-    """Buckling loads and mode shapes of the straight chain (section 4, DESIGN §2).
+    """Buckling loads and mode shapes of the straight chain (paper section 4; theory §2).
 
     The chain is taken straight along +x (``initial_angles`` are ignored), its tip guided on
     the x axis with ``fy`` the guide reaction.
@@ -675,7 +675,7 @@ def critical_forces(lengths: object, stiffness: object, threads: Optional[int] =
 
 
 # --------------------------------------------------------------------------------------------
-# equilibria under displacement control (sections 2-3, DESIGN §3)
+# equilibria under displacement control (paper sections 2-3; theory §3)
 # --------------------------------------------------------------------------------------------
 
 
@@ -905,7 +905,7 @@ def _solve_equilibria(c: _Chain, target: np.ndarray, grid: Optional[int],
 
 def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int] = None,
                span: float = math.pi) -> List[Equilibrium]:
-    """All equilibria found at the tip displacement ``(dx, dy)`` (DESIGN §3).
+    """All equilibria found at the tip displacement ``(dx, dy)`` (theory §3).
 
     The energy method: the first ``n - 2`` angles are scanned over
     ``q0_i + linspace(-span, span, grid)``, the last two follow from two-link inverse
@@ -1029,7 +1029,7 @@ def equilibrium_under_force(chain: object, fx: float, fy: float,
 
 
 # --------------------------------------------------------------------------------------------
-# force-deflection curves (DESIGN §4)
+# force-deflection curves (theory §4-5)
 # --------------------------------------------------------------------------------------------
 
 
