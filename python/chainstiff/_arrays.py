@@ -27,9 +27,9 @@ def as_chain(chain: Any) -> Any:
 
     if isinstance(chain, Chain):
         return chain
-    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3):
+    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3) and all(np.ndim(v) == 1 for v in chain):
         return Chain(*chain)
-    raise InvalidInputError(
+    raise TypeError(
         "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "
         f"got {type(chain).__name__}"
     )
