@@ -221,38 +221,32 @@ def test_force_deflection_curves(L, k, q0, dxs, follow, opts):
 HUGE = [2**64, 2**70, -2**70]
 
 
-def _overflow_xfail(where: str):
-    return pytest.mark.xfail(strict=True, raises=OverflowError,
-                             reason=f"{where}: a 64-bit integer argument; PyO3 raises "
-                                    "OverflowError before the library can say which argument "
-                                    "is out of range (should be InvalidInputError)")
-
-
 _HUGE_CALLS = [
-    ("uniform-n", lambda v: cs.Chain.uniform(v), HUGE, "rust/py/src/chain.rs:97 uniform(n: i64)"),
-    ("count", lambda v: cs.buckling_modes(cs.Chain.uniform(3), count=v), HUGE,
-     "rust/py/src/buckling.rs:65 count: Option<i64>"),
+    ("uniform-n", lambda v: cs.Chain.uniform(v), HUGE),
+    ("count", lambda v: cs.buckling_modes(cs.Chain.uniform(3), count=v), HUGE),
     # negative thread counts are refused in Python (_buckling.critical_forces) already
     ("threads", lambda v: cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads=v),
-     HUGE[:2], "rust/py/src/buckling.rs:115 threads: Option<i64>"),
-    ("grid", lambda v: cs.equilibria(cs.Chain.uniform(3), 0.1, grid=v), HUGE,
-     "rust/py/src/equilibrium.rs:20 grid: Option<i64>"),
+     HUGE[:2]),
+    ("grid", lambda v: cs.equilibria(cs.Chain.uniform(3), 0.1, grid=v), HUGE),
+    ("loads-count", lambda v: cs.buckling_loads(np.ones((2, 3)), np.ones((2, 3)), count=v), HUGE),
+    ("loads-threads", lambda v: cs.buckling_loads(np.ones((2, 3)), np.ones((2, 3)), threads=v),
+     HUGE[:2]),
+    ("gradient-threads", lambda v: cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads=v,
+                                                      gradient=True), HUGE[:2]),
+    ("curves-grid", lambda v: cs.force_deflection_curves(np.ones((2, 3)), np.ones((2, 3)), None,
+                                                         [0.0, 0.1], "global", grid=v), HUGE),
 ]
 
 
 @pytest.mark.parametrize(("call", "v"), [
-    pytest.param(call, v, id=f"{name}-{v}", marks=_overflow_xfail(where))
-    for name, call, values, where in _HUGE_CALLS for v in values
+    pytest.param(call, v, id=f"{name}-{v}")
+    for name, call, values in _HUGE_CALLS for v in values
 ])
 def test_huge_integers_are_invalid_input(call, v):
     with pytest.raises(cs.InvalidInputError):
         call(v)
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError,
-                   reason="python/chainstiff/_equilibrium.py:58 _float catches TypeError and "
-                          "ValueError only: float(2**1024) raises OverflowError, which escapes "
-                          "from every float argument (dx, dy, fx, fy, span, quasi_*)")
 @pytest.mark.parametrize("call", [
     lambda: cs.equilibria(cs.Chain.uniform(3), 2**1024),
     lambda: cs.equilibrium_under_force(cs.Chain.uniform(3), -(2**1024), 0.0),
@@ -382,9 +376,6 @@ def test_cli_sweep_of_a_missing_or_binary_file(tmp_path):
     check_cli(["sweep", str(p), "--no-progress"])
 
 
-@pytest.mark.xfail(strict=True, reason="cli.py _read_designs: csv.Error ('field larger than field "
-                                       "limit (131072)') is not caught by main(), so a design "
-                                       "table with a long cell ends in a traceback")
 def test_cli_sweep_with_a_huge_cell(tmp_path):
     p = tmp_path / "huge.csv"
     p.write_text("lengths,stiffness\n" + "1;" * 70000 + "1,1\n", encoding="utf-8")

@@ -62,10 +62,6 @@ def check(r: subprocess.CompletedProcess, n: int, bytes_needed: bool = True) -> 
     return first
 
 
-def _xfail(reason: str):
-    return pytest.mark.xfail(strict=True, reason=reason)
-
-
 # -- chains that cannot be built -----------------------------------------------------------
 
 @pytest.mark.parametrize("n", [10**9, 2**31, 10**10, 2**62])
@@ -93,43 +89,30 @@ def test_library_still_usable_after_a_failed_allocation():
 DENSE_ABORTS = [
     pytest.param(
         'cs.critical_force(cs.Chain.uniform(BIG), "dense")',
-        marks=_xfail("buckling/dense.rs dense_pencil: DMatrix::from_fn(m, m) of the dense pencil "
-                     "is an unchecked allocation (80 GB at n = 1e5): the process aborts"),
         id="critical_force-dense"),
     pytest.param(
         'cs.critical_force(cs.Chain.uniform(BIG), "paper")',
-        marks=_xfail("buckling/paper.rs matrices: DMatrix::from_fn(n + 1, n + 1) unchecked: abort"),
         id="critical_force-paper"),
     pytest.param(
         'cs.buckling_modes(cs.Chain.uniform(BIG), method="paper")',
-        marks=_xfail("buckling/paper.rs matrices: DMatrix::from_fn(n + 1, n + 1) unchecked: abort"),
         id="buckling_modes-paper"),
     pytest.param(
         'cs.buckling_modes(cs.Chain.uniform(BIG), method="dense")',
-        marks=_xfail("buckling/dense.rs dense_pencil: unchecked m x m allocation: abort"),
         id="buckling_modes-dense"),
     pytest.param(
         "cs.force_deflection(cs.Chain.uniform(BIG), [0.0, 0.1])",
-        marks=_xfail("equilibrium/kkt.rs kkt_matrix_from: DMatrix::zeros(n + 2, n + 2) unchecked "
-                     "(first Newton step of the continuation): abort"),
         id="force_deflection"),
     pytest.param(
         "cs.force_deflection_curves(np.ones((1, BIG)), np.ones((1, BIG)), None, [0.0, 0.1])",
-        marks=_xfail("equilibrium/kkt.rs kkt_matrix_from: unchecked (n + 2)^2 allocation: abort"),
         id="force_deflection_curves"),
     pytest.param(
         "cs.tip_stiffness(cs.Chain.uniform(BIG), np.full(BIG, 1e-3), -0.1, 0.0)",
-        marks=_xfail("equilibrium/kkt.rs kkt_matrix (via kkt_stiffness/sensitivities): unchecked "
-                     "(n + 2)^2 allocation: abort"),
         id="tip_stiffness"),
     pytest.param(
         "cs.equilibrium_under_force(cs.Chain.uniform(BIG), -0.1, 0.0)",
-        marks=_xfail("equilibrium/reduced.rs hessian_from: DMatrix::from_fn(n, n) unchecked "
-                     "(force.rs builds H at every Newton step and at the end): abort"),
         id="equilibrium_under_force"),
     pytest.param(
         "cs.equilibrium_under_force(cs.Chain.uniform(BIG), -0.1, 0.01)",
-        marks=_xfail("equilibrium/reduced.rs hessian_from: DMatrix::from_fn(n, n) unchecked: abort"),
         id="equilibrium_under_force-fy"),
 ]
 
@@ -139,11 +122,6 @@ def test_dense_paths_at_huge_n_raise_and_the_process_lives(call):
     check(run(call), BIG)
 
 
-@pytest.mark.xfail(strict=True, raises=(AssertionError, subprocess.TimeoutExpired),
-                   reason="buckling/banded.rs analysis: count = n - 1 shapes of n values each "
-                          "(80 GB) are computed one by one and kept (Shapes::found holds two "
-                          "vectors per mode): no size check up front, so it runs for minutes "
-                          "and then aborts instead of an error naming n and the bytes")
 def test_all_modes_of_a_huge_chain_is_an_error_up_front():
     check(run("cs.buckling_modes(cs.Chain.uniform(BIG), count=BIG - 1)", timeout=20), BIG)
 
@@ -170,30 +148,18 @@ def test_paths_that_refuse_huge_n_by_design_stay_alive():
 HUGE = 2**70
 OVERFLOWS = [
     pytest.param(f"cs.Chain.uniform({HUGE})", "n",
-                 marks=_xfail("rust/py/src/chain.rs:97 uniform(n: i64): PyO3 raises OverflowError "
-                              "for 2**70 before any check; take a Python int (or i128/u64 with "
-                              "a catch of the overflow) and raise InvalidInputError naming n"),
                  id="uniform-n"),
     pytest.param(f"cs.buckling_modes(cs.Chain.uniform(4), count={HUGE})", "count",
-                 marks=_xfail("rust/py/src/buckling.rs:65 count: Option<i64>: OverflowError for "
-                              "2**70; should be InvalidInputError 'count must be between 1 and "
-                              "n - 1'"),
                  id="buckling_modes-count"),
     pytest.param(f"cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads={HUGE})", "threads",
-                 marks=_xfail("rust/py/src/buckling.rs:115 threads: Option<i64> (the Python "
-                              "wrapper passes int(threads) through): OverflowError for 2**70"),
                  id="critical_forces-threads"),
     pytest.param(f"cs.equilibria(cs.Chain.uniform(3), 0.1, grid={HUGE})", "grid",
-                 marks=_xfail("rust/py/src/equilibrium.rs:20 grid: Option<i64> (python "
-                              "_equilibrium._grid passes int(grid)): OverflowError for 2**70"),
                  id="equilibria-grid"),
     pytest.param(f"cs.force_deflection(cs.Chain.uniform(3), [0.0, 0.1], 'global', grid={HUGE})",
                  "grid",
-                 marks=_xfail("rust/py/src/equilibrium.rs:20 grid: Option<i64>: OverflowError"),
                  id="force_deflection-grid"),
     pytest.param(f"cs.force_deflection_curves(np.ones((1, 3)), np.ones((1, 3)), None, [0.0, 0.1], "
                  f"'global', grid={HUGE})", "grid",
-                 marks=_xfail("rust/py/src/equilibrium.rs:20 grid: Option<i64>: OverflowError"),
                  id="force_deflection_curves-grid"),
 ]
 
@@ -206,19 +172,12 @@ def test_integers_too_large_for_the_core_are_invalid_input(call, name):
     assert first.startswith("InvalidInputError:") and name in first, first
 
 
-@pytest.mark.xfail(strict=True, raises=(AssertionError, subprocess.TimeoutExpired),
-                   reason="buckling/batch.rs with_threads: threads=2**40 (fits i64) asks rayon for "
-                          "2**40 threads; the pool build spawns threads until the process gives "
-                          "out (>60 s) instead of refusing a count beyond a documented maximum")
 def test_absurd_thread_count_is_refused_at_once():
     r = run("cs.critical_forces(np.ones((2, 3)), np.ones((2, 3)), threads=2**40)", timeout=20)
     assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
     assert r.stdout.startswith("InvalidInputError:") and "threads" in r.stdout, r.stdout
 
 
-@pytest.mark.xfail(strict=True, reason="cli.py cmd_curve: np.linspace(.., --points 10**10) raises "
-                                       "numpy's MemoryError, which main() does not catch: a "
-                                       "traceback and exit status 1 instead of a one-line error")
 def test_cli_curve_with_too_many_points_is_a_one_line_error():
     r = run("", body="""
         from chainstiff.cli import main

@@ -103,20 +103,12 @@ def _documented_or_fail(f, *args):
         pytest.fail(f"{type(e).__name__}: {e}")
 
 
-@pytest.mark.xfail(strict=True, reason="equilibrium/descent.rs:25 project: try_svd on a Jacobian "
-                                       "holding NaN panics inside nalgebra ('Singular value was "
-                                       "NaN'): PanicException for links of length ~1e78 (inside "
-                                       "the documented range 1e-100..1e100)")
 def test_curve_of_long_links_does_not_panic():
     L = 9.905038096658763e77
     _documented_or_fail(cs.force_deflection, cs.Chain([L] * 3, [1.0] * 3), [0.0918 * L])
     _documented_or_fail(cs.force_deflection, cs.Chain([1, 1, 1.48e91, 1], [1] * 4), [0.0, 0.01])
 
 
-@pytest.mark.xfail(strict=True, reason="equilibrium/curve.rs:222 step_to stops substepping when "
-                                       "|dx - dx_reached| <= 1e-15 in absolute length units: for "
-                                       "a chain of total length 3e-20 every point is the unloaded "
-                                       "state (dx = 0, load 0) with no error")
 def test_curve_reaches_each_deflection_at_any_length_scale():
     for s in (1e-20, 1.0):
         c = cs.Chain([s] * 3, [1.0] * 3, [0.3, -0.6, 0.3])
@@ -126,3 +118,9 @@ def test_curve_reaches_each_deflection_at_any_length_scale():
         # the same shape at every scale: angles depend on dx / L only, loads scale as k / L
         ref = cs.force_deflection(cs.Chain([1.0] * 3, [1.0] * 3, [0.3, -0.6, 0.3]), dxs / s)
         np.testing.assert_allclose(curve.angles, ref.angles, atol=1e-8)
+        # the scaling law, and the independent NumPy twin on the unit chain
+        np.testing.assert_allclose(curve.axial_load * s, ref.axial_load, rtol=1e-8, atol=1e-12)
+        twin = cs.reference.force_deflection(cs.Chain([1.0] * 3, [1.0] * 3, [0.3, -0.6, 0.3]),
+                                             dxs / s)
+        np.testing.assert_allclose(curve.axial_load * s, twin.axial_load, rtol=1e-6, atol=1e-9)
+        assert np.all(np.abs(ref.axial_load[1:]) > 0.1)  # a loaded chain, not the rest state

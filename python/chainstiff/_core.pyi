@@ -93,16 +93,16 @@ def critical_forces_at(
     stiffness: npt.ArrayLike,
     threads: Optional[int] = None,
     on_invalid: str = "raise",
-    row_offset: int = 0,
+    row_offset: Optional[int] = None,
 ) -> npt.NDArray[np.float64]: ...
 def buckling_loads(
     lengths: npt.ArrayLike,
     stiffness: npt.ArrayLike,
-    count: int = 1,
+    count: Optional[int] = None,
     first_mode: bool = False,
     threads: Optional[int] = None,
     on_invalid: str = "raise",
-    row_offset: int = 0,
+    row_offset: Optional[int] = None,
     method: str = "banded",
 ) -> Tuple[Any, Any, Any, Any, Any, List[Tuple[int, str]]]: ...
 def force_deflection_rows_at(
@@ -118,7 +118,7 @@ def force_deflection_rows_at(
     quasi_window: float = 0.05,
     threads: Optional[int] = None,
     on_invalid: str = "raise",
-    row_offset: int = 0,
+    row_offset: Optional[int] = None,
 ) -> Tuple[Any, ...]: ...
 
 # --- design: critical-force sensitivities -------------------------------------------------
@@ -132,6 +132,6 @@ def critical_force_gradients(
     stiffness: npt.ArrayLike,
     threads: Optional[int] = None,
     on_invalid: str = "raise",
-    start: int = 0,
+    start: Optional[int] = None,
     stop: Optional[int] = None,
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]: ...

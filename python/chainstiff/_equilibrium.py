@@ -60,6 +60,8 @@ def _float(name: str, v: object) -> float:
         f = float(v)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise _core.InvalidInputError(f"{name} must be a number, got {v!r}") from None
+    except OverflowError:  # an int beyond float64 (2**1024)
+        raise _core.InvalidInputError(f"{name} is too large for a float64: got {v!r}") from None
     return f
 
 

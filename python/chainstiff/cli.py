@@ -244,7 +244,11 @@ def cmd_curve(args: argparse.Namespace) -> int:
     chain = _chain(args)
     if args.points < 2:
         raise CliError(f"--points must be >= 2, got {args.points}")
-    dx = np.linspace(args.dx_min, args.dx_max, args.points)
+    try:
+        dx = np.linspace(args.dx_min, args.dx_max, args.points)
+    except MemoryError:
+        raise CliError(f"--points {args.points} is too many to hold in memory "
+                       f"({8 * args.points} bytes for dx alone)") from None
     c = cs.force_deflection(chain, dx, follow=args.follow)
     rows = _curve_rows(c)
     if args.json or args.format == "json":
@@ -406,7 +410,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return EXIT_USAGE
     try:
         return int(args.func(args))
-    except (CliError, ValueError, ArithmeticError, ImportError) as e:
+    except (CliError, ValueError, ArithmeticError, ImportError, MemoryError) as e:
         print(f"chainstiff {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:  # pragma: no cover - e.g. piped into head

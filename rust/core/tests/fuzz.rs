@@ -430,22 +430,15 @@ proptest! {
 // ---------------------------------------------------------------------------------------
 // force-deflection curves
 
-/// Links longer than this make the curves panic (see
-/// `force_deflection_of_long_links_does_not_panic`); the curve properties skip them.
-const LONG: f64 = 1e60;
-
-fn too_long(c: &Chain) -> bool {
-    c.lengths().iter().any(|&v| v > LONG)
-}
-
 fn curve_options() -> impl Strategy<Value = CurveOptions> {
     (
         grid_options(),
         prop_oneof![4 => Just(5.0), 1 => value()],
         prop_oneof![4 => Just(0.05), 1 => value()],
-        // continuation steps stay >= 1e-3 sum L here: see `tiny_continuation_steps_do_not_hang`
-        prop_oneof![4 => Just(0.01), 1 => 1e-3f64..1.0],
-        prop_oneof![4 => Just(1e-5), 1 => 1e-6f64..1e-3],
+        // ordinary continuation steps stay >= 1e-3 sum L so that each case is fast; the
+        // specials (1e-300, 5e-324, ...) must be refused, not loop
+        prop_oneof![4 => Just(0.01), 1 => 1e-3f64..1.0, 1 => special()],
+        prop_oneof![4 => Just(1e-5), 1 => 1e-6f64..1e-3, 1 => special()],
     )
         .prop_map(
             |(grid, quasi_ratio, quasi_window, hmax, hmin)| CurveOptions {
@@ -475,18 +468,13 @@ proptest! {
 
     #[test]
     fn force_deflection_is_total(
-        // long links (L ~ 1e78) make force_deflection panic: see
-        // `force_deflection_of_long_links_does_not_panic`
-        input in chain_input_within(2, 4, 60.0),
+        input in chain_input(2, 4),
         dxs in sweep(),
         follow in prop::sample::select(vec![Follow::Stable, Follow::Global]),
         dy in prop_oneof![3 => Just(0.0), 1 => -0.3f64..0.3, 1 => special()],
         opts in curve_options(),
     ) {
         let Some(c) = build(input) else { return Ok(()) };
-        if too_long(&c) {
-            return Ok(());
-        }
         let s = c.total_length();
         let dxs: Vec<f64> = dxs.iter().map(|t| t * s).collect();
         let r = force_deflection(&c, &dxs, follow, dy * s, &opts);
@@ -504,14 +492,11 @@ proptest! {
 
     #[test]
     fn force_deflection_curves_is_total(
-        rows in prop::collection::vec(chain_input_within(2, 3, 60.0), 0..3),
+        rows in prop::collection::vec(chain_input(2, 3), 0..3),
         dxs in sweep(),
         with_q0 in any::<bool>(),
         opts in curve_options(),
     ) {
-        if rows.iter().any(|r| r.0.iter().any(|&v| v > LONG)) {
-            return Ok(());
-        }
         let l: Vec<Vec<f64>> = rows.iter().map(|r| r.0.clone()).collect();
         let k: Vec<Vec<f64>> = rows.iter().map(|r| r.1.clone()).collect();
         let q0: Vec<Vec<f64>> = rows.iter().map(|r| r.2.clone().unwrap_or_default()).collect();
@@ -564,9 +549,6 @@ proptest! {
 
 /// `force_deflection` returns the point of each requested deflection, at any length scale.
 #[test]
-#[ignore = "curve.rs step_to: the substep loop ends when |d - d_reached| <= 1e-15 in absolute \
-            length units, so for a chain of total length ~1e-20 every point is reported at \
-            dx = 0 (the unloaded state) with no error"]
 fn force_deflection_reaches_each_requested_deflection_at_any_scale() {
     for scale in [1e-20, 1e-10, 1.0, 1e10] {
         let c = Chain::new(vec![scale; 3], vec![scale; 3], Some(vec![0.3, -0.6, 0.3])).unwrap();
@@ -585,10 +567,6 @@ fn force_deflection_reaches_each_requested_deflection_at_any_scale() {
 
 /// A chain of long links (admissible: within 1e-100 .. 1e100) gives a curve or an error.
 #[test]
-#[ignore = "equilibrium/descent.rs:25 project: `j.try_svd(..)` on a Jacobian holding NaN \
-            (the straight chain L = [1e78; 3], k = [1; 3], dx = [9.1e76] overflows on its way \
-            there) panics inside nalgebra (`Singular value was NaN`: SVD sorts with \
-            partial_cmp().expect); Python gets PanicException"]
 fn force_deflection_of_long_links_does_not_panic() {
     let l = 9.905038096658763e77;
     let c = Chain::new(vec![l; 3], vec![1.0; 3], None).unwrap();
@@ -604,9 +582,6 @@ fn force_deflection_of_long_links_does_not_panic() {
 
 /// Rows times links overflowing `usize` is an error, not a wrapped-around size check.
 #[test]
-#[ignore = "buckling/batch.rs critical_forces: `rows * n` is unchecked; with 2 rows and \
-            n = 2^63 it wraps to 0, passes the size check against empty inputs and the row \
-            slice `lengths[0..n]` panics (a debug build panics on the multiplication)"]
 fn critical_forces_rejects_sizes_that_overflow() {
     for (rows, n) in [(2usize, 1usize << 63), (4, 1 << 62)] {
         let mut out = vec![0.0; rows];
@@ -617,8 +592,6 @@ fn critical_forces_rejects_sizes_that_overflow() {
 
 /// A continuation substep too small to advance is an error, not an endless loop.
 #[test]
-#[ignore = "equilibrium/curve.rs step_to: hmax is only checked finite and > 0; hmax = 1e-300 \
-            (or any substep below the ulp of dx) never advances dx, and the loop never ends"]
 fn tiny_continuation_steps_do_not_hang() {
     let c = Chain::new(vec![1.0; 3], vec![1.0; 3], Some(vec![0.3, -0.6, 0.3])).unwrap();
     let opts = CurveOptions {

@@ -137,6 +137,20 @@ pub fn opt_int_arg(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Optio
     }
 }
 
+/// A non-negative integer argument (an index, an offset, a count) as `usize`; `None` gives
+/// `default`. Negative or too large values are an `InvalidInputError` naming the argument.
+pub fn opt_index_arg(
+    obj: Option<&Bound<'_, PyAny>>,
+    name: &str,
+    default: usize,
+) -> PyResult<usize> {
+    match opt_int_arg(obj, name)? {
+        None => Ok(default),
+        Some(v) => usize::try_from(v)
+            .map_err(|_| invalid(format!("{name} must be an integer >= 0, got {v}"))),
+    }
+}
+
 /// Physical memory of the machine in bytes, where the OS tells it (Linux: `/proc/meminfo`).
 fn physical_memory() -> Option<u128> {
     static MEM: std::sync::OnceLock<Option<u128>> = std::sync::OnceLock::new();

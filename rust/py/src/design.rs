@@ -11,7 +11,7 @@ use pyo3::prelude::*;
 use crate::run::{self, Work};
 
 use crate::chain::PyChain;
-use crate::convert::{arr2, shape_str};
+use crate::convert::{arr2, opt_index_arg, opt_int_arg, shape_str};
 use crate::errors::{invalid, to_py, ConvergenceError};
 
 type Grad1<'py> = (
@@ -72,18 +72,23 @@ fn row_err(e: RowError) -> PyErr {
 /// ``(F (B,), dL (B, n), dk (B, n), degenerate (B,))`` for rows ``start..stop`` of the
 /// ``(B, n)`` arrays. See ``chainstiff.critical_forces(..., gradient=True)``.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=0, stop=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=None, stop=None))]
 fn critical_force_gradients<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
-    threads: Option<i64>,
+    threads: Option<&Bound<'py, PyAny>>,
     on_invalid: &str,
-    start: usize,
-    stop: Option<usize>,
+    start: Option<&Bound<'py, PyAny>>,
+    stop: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<GradB<'py>> {
     let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
-    let threads = crate::pool::check_threads(threads)?;
+    let threads = crate::pool::check_threads(opt_int_arg(threads, "threads")?)?;
+    let start = opt_index_arg(start, "start", 0)?;
+    let stop = match stop {
+        Some(s) if !s.is_none() => Some(opt_index_arg(Some(s), "stop", 0)?),
+        _ => None,
+    };
     let l = arr2(lengths, "lengths")?;
     let k = arr2(stiffness, "stiffness")?;
     if l.shape() != k.shape() {

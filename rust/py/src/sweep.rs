@@ -13,7 +13,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMet
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
 
-use crate::convert::{arr2, shape_str};
+use crate::convert::{arr2, opt_index_arg, opt_int_arg, shape_str};
 use crate::errors::{invalid, to_py, ConvergenceError};
 use crate::pool;
 use crate::run::{self, Work};
@@ -77,17 +77,18 @@ fn errors_list<'py>(py: Python<'py>, errs: &[RowError]) -> PyResult<Bound<'py, P
 
 /// Critical forces of the rows of ``(B, n)`` arrays; errors name row ``row_offset + b``.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", row_offset=0))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", row_offset=None))]
 fn critical_forces_at<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
-    threads: Option<i64>,
+    threads: Option<&Bound<'py, PyAny>>,
     on_invalid: &str,
-    row_offset: usize,
+    row_offset: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
-    let threads = pool::check_threads(threads)?;
+    let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
+    let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
     let (ls, ks, rows, n) = pair(&l, &k)?;
     let mut out = vec![0.0; rows];
@@ -103,25 +104,27 @@ fn critical_forces_at<'py>(
 /// None, errors [(row, message)])``. ``on_invalid`` is ``"raise"``, ``"nan"`` or
 /// ``"collect"`` (NaN for every failing row, all errors returned).
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, count=1, first_mode=false, threads=None, on_invalid="raise", row_offset=0, method="banded"))]
+#[pyo3(signature = (lengths, stiffness, count=None, first_mode=false, threads=None, on_invalid="raise", row_offset=None, method="banded"))]
 #[allow(clippy::too_many_arguments)]
 fn buckling_loads<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
-    count: i64,
+    count: Option<&Bound<'py, PyAny>>,
     first_mode: bool,
-    threads: Option<i64>,
+    threads: Option<&Bound<'py, PyAny>>,
     on_invalid: &str,
-    row_offset: usize,
+    row_offset: Option<&Bound<'py, PyAny>>,
     method: &str,
 ) -> PyResult<Bound<'py, PyTuple>> {
     let policy = policy_of(on_invalid)?;
-    let threads = pool::check_threads(threads)?;
+    let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
+    let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
     let method: Method = method.parse().map_err(to_py)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
     let (ls, ks, rows, n) = pair(&l, &k)?;
-    if count < 1 || (n >= 2 && count as usize > n - 1) {
+    let count = opt_int_arg(count, "count")?.unwrap_or(1);
+    if count < 1 || (n >= 2 && count as u64 > n as u64 - 1) {
         return Err(invalid(format!(
             "count must be between 1 and n - 1 = {}, got {count}",
             n.saturating_sub(1)
@@ -193,7 +196,7 @@ type Arr2<'py> = Bound<'py, PyArray2<f64>>;
 /// ``force_deflection_curves`` followed by ``ok`` (``(B,)`` bool: row computed) and the
 /// collected errors ``[(row, message)]``. Rows left out have NaN values and no events.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, initial_angles, dx_values, follow="stable", dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05, threads=None, on_invalid="raise", row_offset=0))]
+#[pyo3(signature = (lengths, stiffness, initial_angles, dx_values, follow="stable", dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05, threads=None, on_invalid="raise", row_offset=None))]
 #[allow(clippy::too_many_arguments)]
 fn force_deflection_rows_at<'py>(
     py: Python<'py>,
@@ -203,16 +206,16 @@ fn force_deflection_rows_at<'py>(
     dx_values: &Bound<'py, PyAny>,
     follow: &str,
     dy: f64,
-    grid: Option<i64>,
+    grid: Option<&Bound<'py, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
-    threads: Option<i64>,
+    threads: Option<&Bound<'py, PyAny>>,
     on_invalid: &str,
-    row_offset: usize,
+    row_offset: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyTuple>> {
     let follow = Follow::parse(follow).map_err(to_py)?;
-    let grid = match grid {
+    let grid = match opt_int_arg(grid, "grid")? {
         None => None,
         Some(g) if g < 3 => return Err(invalid(format!("grid must be >= 3, got {g}"))),
         Some(g) => Some(g as usize),
@@ -224,7 +227,8 @@ fn force_deflection_rows_at<'py>(
         ..CurveOptions::default()
     };
     let policy = policy_of(on_invalid)?;
-    let threads = pool::check_threads(threads)?;
+    let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
+    let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
     let (ls, ks, b, n) = pair(&l, &k)?;
     let q0 = match initial_angles {

@@ -214,8 +214,10 @@ impl Banded {
         ))
     }
 
-    /// Critical force of the chain (validated input assumed), reusing this workspace.
+    /// Critical force of the chain, reusing this workspace (the input is validated: an
+    /// invalid chain is [`crate::Error::InvalidInput`]).
     pub fn critical_force(&mut self, lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
+        crate::chain::validate(lengths, stiffness)?;
         if passive_count(stiffness) >= 2 {
             return Ok(0.0);
         }
@@ -228,6 +230,7 @@ impl Banded {
     /// The `j`-th load (0-based, ascending), certified, on its own (no other load needed):
     /// Laguerre/bisection in the full Sturm bracket.
     pub fn load(&mut self, lengths: &[f64], stiffness: &[f64], j: usize) -> Result<f64> {
+        crate::chain::validate(lengths, stiffness)?;
         self.tgk.setup(lengths, stiffness);
         self.found.clear();
         let zeros = passive_count(stiffness).saturating_sub(1);
@@ -246,6 +249,7 @@ impl Banded {
 
     /// The lowest `count` loads, ascending (zero for the mechanism modes of a mechanism).
     pub fn loads(&mut self, lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Vec<f64>> {
+        crate::chain::validate(lengths, stiffness)?;
         self.tgk.setup(lengths, stiffness);
         self.found.clear();
         let m = self.tgk.m();
@@ -284,6 +288,7 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
 /// The lowest `count` modes as a [`BucklingAnalysis`]: certified loads, shapes by inverse
 /// iteration (see the module notes).
 pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<BucklingAnalysis> {
+    crate::chain::validate(lengths, stiffness)?;
     let n = lengths.len();
     let loads = Banded::new().loads(lengths, stiffness, count)?;
     let mut sh = Shapes::default();

@@ -81,7 +81,9 @@ pub fn critical_forces(
     first_row: usize,
 ) -> Result<(), RowError> {
     let rows = out.len();
-    if lengths.len() != rows * n || stiffness.len() != rows * n {
+    // rows * n may overflow usize (a caller-given n): then no slice can have that shape
+    let size = rows.checked_mul(n);
+    if size != Some(lengths.len()) || size != Some(stiffness.len()) {
         return Err(RowError {
             row: None,
             error: Error::invalid(

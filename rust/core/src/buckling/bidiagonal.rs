@@ -79,9 +79,16 @@ pub struct Tgk {
 impl Tgk {
     /// Fills the coefficients of the chain (validated input: `L > 0`, `k >= 0`), reusing the
     /// buffer (no allocation once sized).
+    /// A shape no chain has (fewer than 2 links, or `stiffness` of another size) leaves an
+    /// empty sweep (no load).
     pub fn setup(&mut self, lengths: &[f64], stiffness: &[f64]) {
         let n = lengths.len();
         self.coef.clear();
+        if n < 2 || stiffness.len() != n {
+            self.kappa = 0.0;
+            self.upper = 0.0;
+            return;
+        }
         self.kappa = stiffness[0] / (lengths[0] * lengths[0]);
         let elastic = self.kappa > 0.0;
         let total: f64 = if elastic { lengths.iter().sum() } else { 1.0 };

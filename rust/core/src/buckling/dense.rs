@@ -53,6 +53,7 @@ pub fn analysis(
     stiffness: &[f64],
     count: Option<usize>,
 ) -> Result<BucklingAnalysis> {
+    crate::chain::validate(lengths, stiffness)?;
     let n = lengths.len();
     let m = n - 1;
     // P, T, the two triangular solves, the eigenvectors and y: six m x m matrices. Probed

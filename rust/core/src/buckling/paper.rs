@@ -65,6 +65,7 @@ pub fn analysis(
     stiffness: &[f64],
     count: Option<usize>,
 ) -> Result<BucklingAnalysis> {
+    crate::chain::validate(lengths, stiffness)?;
     let n = lengths.len();
     // A, B, B + sA, B^-1 A, its Schur form (two matrices) and one SVD per mode: probed at
     // once so that a chain too long for them is an error, not an abort.
@@ -201,6 +202,13 @@ fn analysis_scaled(
             r += 1;
         }
         let mat = &b + &a * p;
+        // nalgebra's SVD panics on a NaN singular value
+        if !mat.iter().all(|v| v.is_finite()) {
+            return Err(no_convergence(
+                "the SVD for an eigenvector (non-finite pencil)",
+                n,
+            ));
+        }
         let svd = SVD::try_new(mat, false, true, f64::EPSILON, MAX_ITER)
             .ok_or_else(|| no_convergence("the SVD for an eigenvector", n))?;
         let vt = svd

@@ -29,9 +29,15 @@ pub struct Pencil {
 impl Pencil {
     /// Assembles the pencil of the chain `(lengths, stiffness)` into `self`, reusing its
     /// buffers (no allocation when they are large enough). O(n).
+    /// A shape no chain has (fewer than 2 links, or `stiffness` of another size) leaves an
+    /// empty pencil.
     pub fn assemble(&mut self, lengths: &[f64], stiffness: &[f64]) {
         let n = lengths.len();
-        let m = n - 1;
+        let m = if n >= 2 && stiffness.len() == n {
+            n - 1
+        } else {
+            0
+        };
         for v in [
             &mut self.p0,
             &mut self.p1,
@@ -41,6 +47,9 @@ impl Pencil {
         ] {
             v.clear();
             v.resize(m, 0.0);
+        }
+        if m == 0 {
+            return;
         }
         // T: theta_j contributes L_j a_j^2 = a_j on nodes j-1, j (1-based nodes; 0-based
         // unknown index = node - 1).

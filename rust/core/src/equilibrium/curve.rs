@@ -275,9 +275,10 @@ impl Stable<'_> {
         let sum_l = c.total_length();
         let hmax = self.opts.hmax * sum_l;
         let hmin = self.opts.hmin * sum_l;
+        let tol = reached_tol(sum_l, d, ddy);
         loop {
             crate::cancel::check()?;
-            if (d - self.st.d).abs() <= 1e-15 && (ddy - self.cur_dy).abs() <= 1e-15 {
+            if (d - self.st.d).abs() <= tol && (ddy - self.cur_dy).abs() <= tol {
                 return Ok(());
             }
             let h_full = d - self.st.d;
@@ -721,6 +722,16 @@ pub(crate) fn check_dx_values(dxs: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// Smallest admissible `hmin` (times `sum L`): 1e-12 is about 4500 rounding steps of a dx
+/// of the order of `sum L`.
+pub const MIN_SUBSTEP: f64 = 1e-12;
+
+/// Substeps end when the target is reached to `1e-15` of the chain's scale: relative, so that
+/// a chain of any length unit (1e-20 .. 1e20) reaches each requested deflection.
+pub(crate) fn reached_tol(sum_l: f64, d: f64, dy: f64) -> f64 {
+    1e-15 * sum_l.max(d.abs()).max(dy.abs())
+}
+
 pub(crate) fn check_opts(opts: &CurveOptions) -> Result<()> {
     let pos = |name: &'static str, v: f64| {
         if v.is_finite() && v > 0.0 {
@@ -744,6 +755,19 @@ pub(crate) fn check_opts(opts: &CurveOptions) -> Result<()> {
     pos("quasi_window", opts.quasi_window)?;
     pos("hmax", opts.hmax)?;
     pos("hmin", opts.hmin)?;
+    // a substep must exceed the rounding step of dx (about 2.2e-16 sum L) with a margin, or
+    // the continuation never advances
+    if opts.hmin < MIN_SUBSTEP {
+        return Err(Error::invalid(
+            "hmin",
+            None,
+            format!(
+                "must be >= {MIN_SUBSTEP:e} (substeps below the rounding step of dx never \
+                 advance), got {}",
+                opts.hmin
+            ),
+        ));
+    }
     if opts.hmin > opts.hmax {
         return Err(Error::invalid(
             "hmin",
@@ -778,6 +802,15 @@ pub fn force_deflection_dense(
 ) -> Result<Curve> {
     check_opts(opts)?;
     check_sweep(chain, dx_values, dy)?;
+    // the KKT matrix, its LU copy, the Hessian and the null basis: four (n + 2)^2 matrices,
+    // probed at once so that a chain too long for them is an error, not an abort
+    let m = chain.n() + 2;
+    let cells = m.checked_mul(m).and_then(|c| c.checked_mul(4));
+    drop(crate::alloc::try_with_capacity::<f64>(
+        "the dense KKT matrices of the curve",
+        chain.n(),
+        cells.unwrap_or(usize::MAX / 8),
+    )?);
     let (rows, mut events) = match follow {
         Follow::Stable => follow_stable(chain, dx_values, dy, opts)?,
         Follow::Global => follow_global(chain, dx_values, dy, opts)?,

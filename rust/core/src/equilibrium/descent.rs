@@ -22,6 +22,10 @@ pub(crate) fn project(chain: &Chain, q: &[f64], t: Vector2<f64>, maxit: usize) -
             return Some(q);
         }
         let j = DMatrix::from_fn(2, n, |r, c| if r == 0 { -sums.sy[c] } else { sums.sx[c] });
+        // nalgebra's SVD panics on a NaN singular value: an overflowed Jacobian is no step
+        if !j.iter().all(|v| v.is_finite()) || !e.x.is_finite() || !e.y.is_finite() {
+            return None;
+        }
         let svd = j.try_svd(true, true, 1e-15, 200)?;
         let smax = svd.singular_values.max();
         let dq = svd
@@ -67,6 +71,9 @@ pub(crate) fn constrained_min(
         let grad_full = DVector::from_iterator(n, (0..n).map(|i| k[i] * (q[i] - q0[i])));
         let g = z.transpose() * &grad_full;
         let hr = z.transpose() * (&h * &z);
+        if !hr.iter().all(|v| v.is_finite()) {
+            return None;
+        }
         let eig = SymmetricEigen::try_new(hr, 1e-15, 10_000)?;
         let (w, v) = (&eig.eigenvalues, &eig.eigenvectors);
         let mut i0 = 0;

@@ -194,8 +194,10 @@ impl Stable<'_> {
         let sum_l = c.total_length();
         let hmax = self.opts.hmax * sum_l;
         let hmin = self.opts.hmin * sum_l;
+        let tol = super::curve::reached_tol(sum_l, d, ddy);
         loop {
-            if (d - self.st.d).abs() <= 1e-15 && (ddy - self.cur_dy).abs() <= 1e-15 {
+            crate::cancel::check()?;
+            if (d - self.st.d).abs() <= tol && (ddy - self.cur_dy).abs() <= tol {
                 return Ok(());
             }
             let h_full = d - self.st.d;

@@ -71,6 +71,10 @@ pub(crate) fn solve(m: &DMatrix<f64>, b: &DMatrix<f64>) -> Option<DMatrix<f64>> 
             return Some(x);
         }
     }
+    // nalgebra's SVD panics on a NaN singular value: no solution of a non-finite system
+    if !m.iter().chain(b.iter()).all(|v| v.is_finite()) {
+        return None;
+    }
     let svd = m.clone().try_svd(true, true, 1e-15, 200)?;
     let smax = svd.singular_values.max();
     let x = svd.solve(b, 1e-15 * smax.max(1e-300)).ok()?;
@@ -138,6 +142,9 @@ pub(crate) fn lsq_force(chain: &Chain, sums: &LinkSums, q: &[f64]) -> Vector2<f6
     }
     let m = Matrix2::new(a, b, b, c);
     let g = Vector2::new(g0, g1);
+    if !m.iter().all(|v| v.is_finite()) {
+        return Vector2::zeros();
+    }
     match m.try_svd(true, true, 1e-15, 100) {
         Some(svd) => {
             let smax = svd.singular_values.max();

@@ -50,7 +50,12 @@ pub fn force_deflection_rows(
     let shape_ok = lengths.len() == rows * n
         && stiffness.len() == rows * n
         && initial_angles.map_or(true, |q| q.len() == rows * n)
-        && dx_values.len() == if per_row { rows * m } else { m };
+        && Some(dx_values.len())
+            == if per_row {
+                rows.checked_mul(m)
+            } else {
+                Some(m)
+            };
     if !shape_ok {
         return Err(whole(Error::invalid(
             "stiffness",
