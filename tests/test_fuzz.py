@@ -142,11 +142,10 @@ def test_buckling(chain, method, count):
 @given(arrays(8), arrays(8), st.one_of(st.none(), st.integers(-2, 4), junk),
        st.one_of(st.sampled_from(["raise", "nan"]), junk), st.booleans())
 def test_critical_forces(L, k, threads, on_invalid, progress):
-    if isinstance(threads, int) and not isinstance(threads, bool) and threads > 8:
-        threads = 8  # huge thread counts: test_memory.py
     out = outcome(cs.critical_forces, L, k, threads, on_invalid, progress)
     if out is not None:
-        assert out.ndim == 1
+        # one force per row: a 1-D lengths/stiffness pair is a single chain
+        assert np.ndim(out) == max(np.ndim(L), np.ndim(k)) - 1
         assert np.all(np.isnan(out) | (out >= 0.0))
         if on_invalid == "raise":
             assert np.all(np.isfinite(out))

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 LIMIT = 4 << 30
@@ -105,21 +106,30 @@ DENSE_ABORTS = [
     pytest.param(
         "cs.force_deflection_curves(np.ones((1, BIG)), np.ones((1, BIG)), None, [0.0, 0.1])",
         id="force_deflection_curves"),
-    pytest.param(
-        "cs.tip_stiffness(cs.Chain.uniform(BIG), np.full(BIG, 1e-3), -0.1, 0.0)",
-        id="tip_stiffness"),
-    pytest.param(
-        "cs.equilibrium_under_force(cs.Chain.uniform(BIG), -0.1, 0.0)",
-        id="equilibrium_under_force"),
-    pytest.param(
-        "cs.equilibrium_under_force(cs.Chain.uniform(BIG), -0.1, 0.01)",
-        id="equilibrium_under_force-fy"),
 ]
 
 
 @pytest.mark.parametrize("call", DENSE_ABORTS)
 def test_dense_paths_at_huge_n_raise_and_the_process_lives(call):
     check(run(call), BIG)
+
+
+def test_tip_stiffness_and_force_control_run_in_o_n_at_huge_n():
+    # these run on the O(n) bordered kernels: no n x n matrix, so they give a result
+    r = run("", body="""
+        c = cs.Chain.uniform(BIG)
+        K = cs.tip_stiffness(c, np.full(BIG, 1e-3), -0.1, 0.0)
+        e = cs.equilibrium_under_force(c, 0.0, 1e-16)
+        print(K[0, 0], K[0, 1], K[1, 0], K[1, 1], e.dy)
+        print("ALIVE")
+    """)
+    assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
+    kxx, kxy, kyx, kyy, dy = map(float, r.stdout.split()[:5])
+    assert all(np.isfinite([kxx, kxy, kyx, kyy])) and kxy == pytest.approx(kyx, rel=1e-9)
+    # linear response of the straight chain to a tiny transverse tip force: a cantilever of
+    # unit-spring joints, tip compliance sum_i k_i^-1 (sum_{j>=i} L_j)^2 = sum_m m^2
+    compliance = sum(float(m) ** 2 for m in range(1, BIG + 1))
+    assert dy == pytest.approx(1e-16 * compliance, rel=1e-6)
 
 
 def test_all_modes_of_a_huge_chain_is_an_error_up_front():
