@@ -92,7 +92,7 @@ def make_curve(unstable=slice(0, 0), events=True, follow="stable"):
 
 
 def pencil_analysis(n=4):
-    """Buckling modes of the uniform chain (L = k = 1) from the banded pencil of DESIGN §2."""
+    """Buckling modes of the uniform chain (L = k = 1) from the banded pencil (docs/theory.md §2.3)."""
     L = np.ones(n)
     k = np.ones(n)
     Dt = np.zeros((n, n - 1))

@@ -364,7 +364,7 @@ def test_equilibrium_under_force():
 
 
 # --------------------------------------------------------------------------------------------
-# force-deflection curves (section 3, DESIGN §4)
+# force-deflection curves (section 3; docs/theory.md §4)
 # --------------------------------------------------------------------------------------------
 
 

@@ -1,4 +1,4 @@
-//! The planar serial chain: link lengths, joint stiffnesses and the unloaded shape (DESIGN §1).
+//! The planar serial chain: link lengths, joint stiffnesses and the unloaded shape (docs/theory.md §1).
 
 use crate::alloc::{try_filled, try_with_capacity};
 use crate::error::{Error, Result};

@@ -1,5 +1,5 @@
 //! Direct kinematics, Jacobian, second derivatives, strain energy and the tip force of a
-//! configuration (DESIGN §1, paper eqs. 8, 21-23).
+//! configuration (docs/theory.md §1, paper eqs. 8, 21-23).
 //!
 //! Angles `q` are relative joint angles (radians); `theta_j = q_1 + ... + q_j` is the absolute
 //! angle of link `j`. Lengths in length units, forces in force units.
@@ -160,7 +160,7 @@ pub fn try_torques(chain: &Chain, q: &[f64]) -> Result<Vec<f64>> {
     Ok(t)
 }
 
-/// Lagrangian Hessian `H = K - fx d2x/dq2 - fy d2y/dq2` (DESIGN §3), checked: the `n x n`
+/// Lagrangian Hessian `H = K - fx d2x/dq2 - fy d2y/dq2` (docs/theory.md §3), checked: the `n x n`
 /// matrix is allocated through [`crate::alloc`], so `n = 10^5` (80 GB) is
 /// [`Error::OutOfMemory`], not an abort.
 pub fn try_lagrangian_hessian(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<DMatrix<f64>> {
@@ -245,7 +245,7 @@ pub fn torques(chain: &Chain, q: &[f64]) -> Vec<f64> {
 }
 
 /// Lagrangian Hessian `H = K - fx d2x/dq2 - fy d2y/dq2` at `q` under the tip force `f`
-/// (DESIGN §3).
+/// (docs/theory.md §3).
 pub fn lagrangian_hessian(chain: &Chain, q: &[f64], f: Vector2<f64>) -> DMatrix<f64> {
     let mut h = -LinkSums::new(chain.lengths(), q).load_hessian(f);
     for (i, &k) in chain.stiffness().iter().enumerate() {

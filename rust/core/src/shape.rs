@@ -1,5 +1,5 @@
 //! Shape descriptors of modes and equilibria: sign pattern, half-waves and the paper's
-//! U / Z / ZU labels (DESIGN §2). The NumPy reference implements the same rules.
+//! U / Z / ZU labels (docs/theory.md §2). The NumPy reference implements the same rules.
 
 /// Relative threshold below which an entry counts as zero.
 const ZERO_REL: f64 = 1e-8;

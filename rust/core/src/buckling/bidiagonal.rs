@@ -2,7 +2,7 @@
 //! Sturm counts and the characteristic polynomial of the chain from the Golub-Kahan (TGK)
 //! form, O(n) per evaluation, no cancellation-prone pentadiagonal factorisation.
 //!
-//! # Structure (DESIGN §2 notation, `m = n - 1` unknowns)
+//! # Structure (notation of docs/theory.md §2.2, `m = n - 1` unknowns)
 //!
 //! `T y = -(q_2, .., q_n)`, hence `P = T K' T + kappa e_1 e_1^T` with `K' = diag(k_2..k_n)` and
 //! `kappa = k_1 / L_1^2`. With a passive base (`kappa = 0`) `P y = lambda T y` is equivalent to

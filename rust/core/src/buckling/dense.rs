@@ -1,4 +1,4 @@
-//! Dense solver of the symmetric-definite pencil `P y = lambda T y` (DESIGN §2), all `n - 1`
+//! Dense solver of the symmetric-definite pencil `P y = lambda T y` (docs/theory.md §2), all `n - 1`
 //! modes in O(n^3).
 //!
 //! With the Cholesky factor `T = L L^T` the pencil becomes the standard symmetric problem

@@ -1,4 +1,4 @@
-//! Straight-chain buckling (DESIGN §2, paper section 4): critical force and buckling modes.
+//! Straight-chain buckling (docs/theory.md §2, paper section 4): critical force and buckling modes.
 //!
 //! Boundary condition: base pinned at the origin, tip guided along the x axis (`dy = 0`,
 //! rotation free), compressive axial load `P = -fx > 0` (force units). Joint angles in

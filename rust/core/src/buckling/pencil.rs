@@ -1,5 +1,5 @@
 //! The symmetric-definite buckling pencil `P y = lambda T y` in node lateral displacements
-//! (DESIGN §2), and the O(n) maps between a mode's node displacements, link angles and joint
+//! (docs/theory.md §2), and the O(n) maps between a mode's node displacements, link angles and joint
 //! angles.
 //!
 //! Unknowns: the lateral displacements `y_1..y_{n-1}` of the inner nodes (length units), with

@@ -1,4 +1,4 @@
-//! Force-deflection curves: displacement sweeps `dx_0 < dx_1 < ...` at fixed `dy` (DESIGN §4).
+//! Force-deflection curves: displacement sweeps `dx_0 < dx_1 < ...` at fixed `dy` (docs/theory.md §4-5).
 //!
 //! `Stable`: continuation from the unloaded shape (`q0`, `F = 0` at `dx = 0`), KKT-tangent
 //! predictor and Newton corrector, substeps of at most `hmax * sum L`, halved down to
@@ -846,7 +846,7 @@ pub(crate) fn check_opts(opts: &CurveOptions) -> Result<()> {
     Ok(())
 }
 
-/// Force-deflection curve of the sweep `dx_values` at fixed `dy` (DESIGN §4): `Stable` by the
+/// Force-deflection curve of the sweep `dx_values` at fixed `dy` (docs/theory.md §4-5): `Stable` by the
 /// O(n) bordered kernels ([`super::follow_long`]), `Global` by the grid.
 pub fn force_deflection(
     chain: &Chain,

@@ -1,4 +1,4 @@
-//! Events on force-deflection curves (DESIGN §4) and their detection rules.
+//! Events on force-deflection curves (docs/theory.md §4-5) and their detection rules.
 //!
 //! - `bifurcation`: a straight chain (`q0[1..] == 0`, rotated or not) leaves the straight
 //!   shape (at `dx = 0`, `axial_load` = the critical force times `cos q0[0]`, `stiffness_after`

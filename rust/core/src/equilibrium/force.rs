@@ -1,6 +1,6 @@
 //! Force control: the tip is free and the force `F` is given; solve `k (q - q0) = J(q)^T F`
 //! (the gradient of the potential `E - F . tip`) by damped Newton with a line search on the
-//! residual. Stable when `H` itself is positive definite (DESIGN §3).
+//! residual. Stable when `H` itself is positive definite (docs/theory.md §3).
 
 use nalgebra::{DMatrix, SymmetricEigen, Vector2};
 

@@ -1,7 +1,7 @@
 //! Newton on the KKT system of the displacement-controlled problem and its sensitivities.
 //!
 //! Unknowns `(q, F)`; residual `r = [k (q - q0) - J^T F ; tip(q) - target]`; Jacobian
-//! `M = [[H, -J^T], [J, 0]]` with `H = K - fx d2x/dq2 - fy d2y/dq2` (DESIGN §3). Differentiating
+//! `M = [[H, -J^T], [J, 0]]` with `H = K - fx d2x/dq2 - fy d2y/dq2` (docs/theory.md §3). Differentiating
 //! the system with respect to the target gives `M [dq; dF] = [0; I]`: the tangent of a branch
 //! and the tip stiffness `dF / d tip`.
 

@@ -1,4 +1,4 @@
-//! Equilibria, force-deflection curves and their events (DESIGN §3-4).
+//! Equilibria, force-deflection curves and their events (docs/theory.md §3-5).
 //!
 //! - [`kkt`]: Newton on the KKT system `k (q - q0) = J^T F`, `tip(q) = target` in `(q, F)` and
 //!   its sensitivities (tangent predictor, tip stiffness `dF/d tip`).
@@ -110,7 +110,7 @@ impl Equilibrium {
     }
 }
 
-/// Target tip `tip(q0) + (-dx, +dy)` (DESIGN §1).
+/// Target tip `tip(q0) + (-dx, +dy)` (docs/theory.md §1).
 pub(crate) fn target(chain: &Chain, dx: f64, dy: f64) -> Vector2<f64> {
     tip(chain, chain.initial_angles()) + Vector2::new(-dx, dy)
 }

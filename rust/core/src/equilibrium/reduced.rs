@@ -1,5 +1,5 @@
 //! Null space of the tip Jacobian, the reduced Hessian `Z^T H Z` and its inertia: the
-//! stability of an equilibrium under displacement control (DESIGN §3).
+//! stability of an equilibrium under displacement control (docs/theory.md §3).
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector2};
 

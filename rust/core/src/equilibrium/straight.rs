@@ -1,5 +1,5 @@
 //! Straight chains (every relative angle after the first zero: `q0[1..] == 0`, the whole
-//! chain possibly rotated by `alpha = q0[0]`) and their bifurcation (DESIGN §2, §4).
+//! chain possibly rotated by `alpha = q0[0]`) and their bifurcation (docs/theory.md §2, §5).
 //!
 //! Pushed along `-x`, a straight chain cannot shorten without bending: it leaves the straight
 //! shape at dx = 0 along its lowest buckling mode `w` (the banded solver's), with the tip force
