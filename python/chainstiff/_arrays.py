@@ -9,6 +9,7 @@ the caller's shape: ``(...)`` for a stack, a Series / DataFrame with the input's
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from typing import Any, Optional, Tuple
 
@@ -68,6 +69,12 @@ def _to_float(obj: Any, name: str) -> np.ndarray:
         if arr.dtype.kind in _NOT_REAL:
             # complex parts would be dropped, dates and bools read as numbers: refuse them
             raise InvalidInputError(f"{name} must be an array of real numbers, got dtype {arr.dtype}")
+        if arr.dtype.kind == "O":
+            # as the core does: real numbers only (Fraction yes; Decimal, None, str, bool no)
+            for i, v in enumerate(arr.flat):
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.floating, np.integer)):
+                    at = ", ".join(str(int(j)) for j in np.unravel_index(i, arr.shape))
+                    raise InvalidInputError(f"{name}[{at}] must be a real number, got {type(v).__name__}")
         return np.asarray(arr, dtype=np.float64)
     except (TypeError, ValueError) as e:
         if isinstance(e, InvalidInputError):
