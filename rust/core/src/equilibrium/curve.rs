@@ -847,7 +847,8 @@ pub(crate) fn check_opts(opts: &CurveOptions) -> Result<()> {
 }
 
 /// Force-deflection curve of the sweep `dx_values` at fixed `dy` (docs/theory.md §4-5): `Stable` by the
-/// O(n) bordered kernels ([`super::follow_long`]), `Global` by the grid.
+/// dense continuation (the O(n) one, [`super::follow_long`], is not public yet), `Global`
+/// by the grid.
 pub fn force_deflection(
     chain: &Chain,
     dx_values: &[f64],
@@ -855,8 +856,8 @@ pub fn force_deflection(
     dy: f64,
     opts: &CurveOptions,
 ) -> Result<Curve> {
-    // The O(n) stable follow (`follow_long`) does not locate knees and limit points between
-    // samples yet, so every curve takes the dense path, which does.
+    // The O(n) stable follow (`follow_long`) does not locate events between samples yet, so
+    // every curve takes the dense path, which does.
     force_deflection_dense(chain, dx_values, follow, dy, opts)
 }
 
