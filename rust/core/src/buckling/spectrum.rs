@@ -582,7 +582,16 @@ pub fn lowest_loads(
 ) -> Result<Vec<f64>> {
     let m = lengths.len().saturating_sub(1);
     if take.saturating_mul(4) <= m && m > 64 {
-        ws.loads(lengths, stiffness, take)
+        let mut v = ws.loads(lengths, stiffness, take)?;
+        // the critical force exactly as `critical_force` reports it (both are certified; this
+        // way the two agree to the last digit)
+        if v.first().is_some_and(|&f| f > 0.0) {
+            let first = ws.critical_force(lengths, stiffness)?;
+            if first <= v.get(1).copied().unwrap_or(f64::INFINITY) {
+                v[0] = first;
+            }
+        }
+        Ok(v)
     } else {
         loads(lengths, stiffness, Some(take))
     }
