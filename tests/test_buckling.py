@@ -201,7 +201,9 @@ def test_bad_method_count_and_type():
     for f in (cs.critical_force, cs.buckling_modes):
         with pytest.raises(cs.InvalidInputError, match="method must be one of"):
             f(c, method="qr")
-        with pytest.raises(TypeError, match="chainstiff.Chain"):
+        # one calling convention: a Chain or a (lengths, stiffness[, q0]) tuple of arrays; a
+        # list of numbers is neither, and the error (a ValueError) says what is expected
+        with pytest.raises(cs.InvalidInputError, match="chainstiff.Chain or a tuple"):
             f([1, 1, 1], method="dense")
     for bad in (0, 4, -1):
         with pytest.raises(cs.InvalidInputError, match="count"):

@@ -57,7 +57,7 @@ def test_every_chain_function_takes_a_pair_and_names_bad_arguments():
     pair = ([1.0] * 4, [1.0] * 4)
     assert cs.critical_force(pair) == cs.critical_force(cs.Chain(*pair))
     assert cs.buckling_modes(pair) == cs.buckling_modes(cs.Chain(*pair))
-    with pytest.raises(TypeError, match="chain must be a chainstiff.Chain or a tuple"):
+    with pytest.raises(cs.InvalidInputError, match="chain must be a chainstiff.Chain or a tuple"):
         cs.buckling_modes(np.ones(4), np.ones(4))
     with pytest.raises(cs.InvalidInputError, match=r"method must be one of .*got ndarray \(arrays go into"):
         cs.buckling_modes(cs.Chain.uniform(4), np.ones(4))

@@ -30,7 +30,7 @@ def as_chain(chain: Any) -> Any:
         return chain
     if isinstance(chain, (tuple, list)) and len(chain) in (2, 3) and all(np.ndim(v) == 1 for v in chain):
         return Chain(*chain)
-    raise TypeError(
+    raise InvalidInputError(
         "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "
         f"got {type(chain).__name__}"
     )
