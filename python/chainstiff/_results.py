@@ -57,8 +57,16 @@ class _Value:
 
     __hash__ = None  # type: ignore[assignment]
 
-    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]:
-        return (type(self), tuple(getattr(self, f.name) for f in fields(self)))  # type: ignore[arg-type]
+    def __reduce__(self) -> Tuple[Any, ...]:
+        args = tuple(getattr(self, f.name) for f in fields(self))  # type: ignore[arg-type]
+        names = {f.name for f in fields(self)}  # type: ignore[arg-type]
+        extra = {k: v for k, v in getattr(self, "__dict__", {}).items() if k not in names}
+        return (type(self), args, extra) if extra else (type(self), args)
+
+    def __setstate__(self, state: "dict[str, Any]") -> None:
+        # what a result carries besides its fields (the caller's index of a batch)
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
 
 
 def _frozen(a: object, dtype: type = float) -> np.ndarray:
