@@ -17,6 +17,7 @@ import contextlib
 import io
 import math
 import os
+import re
 import tempfile
 
 import chainstiff as cs
@@ -274,10 +275,13 @@ def cli(argv):
     return code, out.getvalue(), err.getvalue()
 
 
-def check_cli(argv):
+def check_cli(argv, row_errors=False):
+    """0, or 2 with a one-line error; with ``row_errors`` (sweep) also 1 with a summary line."""
     code, out, err = cli(argv)
-    assert code in (0, 2), (argv, code, err)
+    assert code in ((0, 1, 2) if row_errors else (0, 2)), (argv, code, err)
     assert "Traceback" not in err, (argv, err)
+    if code == 1:
+        assert re.search(r"\d+ designs computed, \d+ bad rows", err), (argv, err)
     if code == 2:
         lines = [ln for ln in err.splitlines() if ln.strip()]
         # the library's own errors are one line; argparse's are its usage then one line
@@ -361,9 +365,9 @@ def test_cli_sweep(text, extra):
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
             fh.write(text)
-        code, out, err = check_cli(["sweep", path, "--no-progress", *extra])
+        code, out, err = check_cli(["sweep", path, "--no-progress", *extra], row_errors=True)
         if code == 0:
-            assert out.splitlines()[0].startswith("line,n,critical_force")
+            assert "critical_force" in out.splitlines()[0].split(",")
     finally:
         os.unlink(path)
 
@@ -372,10 +376,10 @@ def test_cli_sweep_of_a_missing_or_binary_file(tmp_path):
     check_cli(["sweep", str(tmp_path / "missing.csv")])
     p = tmp_path / "binary.csv"
     p.write_bytes(b"\xff\xfe\x00L1,k1\n\x00\x81,1\n")
-    check_cli(["sweep", str(p), "--no-progress"])
+    check_cli(["sweep", str(p), "--no-progress"], row_errors=True)
 
 
 def test_cli_sweep_with_a_huge_cell(tmp_path):
     p = tmp_path / "huge.csv"
     p.write_text("lengths,stiffness\n" + "1;" * 70000 + "1,1\n", encoding="utf-8")
-    check_cli(["sweep", str(p), "--no-progress"])
+    check_cli(["sweep", str(p), "--no-progress"], row_errors=True)

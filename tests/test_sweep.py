@@ -203,3 +203,12 @@ def test_parquet_row_groups_are_read_one_at_a_time(tmp_path, capsys):
     assert r["row"].to_pylist() == list(range(1000))
     lab = cs.buckling_loads(L, K, labels=True)
     assert r["label"].to_pylist() == list(lab[1]) and r["signs"].to_pylist() == list(lab[2])
+
+
+def test_lone_carriage_returns_are_a_clear_error(tmp_path):
+    from chainstiff.cli import main
+
+    p = tmp_path / "mac.csv"
+    p.write_bytes(b"L1,L2,k1,k2\r1,1,0,1\r")
+    assert main(["sweep", str(p), "--no-progress", "--out", str(tmp_path / "o.csv")]) == 2
+    assert not (tmp_path / "o.csv").exists()

@@ -21,6 +21,14 @@ __all__ = [
     "Rows", "as_chain", "check_option", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
 
 
+def _is_vector(v: Any) -> bool:
+    """Whether ``v`` reads as a 1-D array (ragged nested lists do not)."""
+    try:
+        return bool(np.ndim(v) == 1)
+    except ValueError:
+        return False
+
+
 def as_chain(chain: Any) -> Any:
     """A :class:`~chainstiff.Chain` from a Chain or a ``(lengths, stiffness[, initial_angles])``
     tuple: the one calling convention of every function that takes a chain."""
@@ -28,7 +36,7 @@ def as_chain(chain: Any) -> Any:
 
     if isinstance(chain, Chain):
         return chain
-    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3) and all(np.ndim(v) == 1 for v in chain):
+    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3) and all(_is_vector(v) for v in chain):
         return Chain(*chain)
     raise InvalidInputError(
         "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "

@@ -90,6 +90,13 @@ def require_pyarrow() -> Any:
     return pyarrow
 
 
+def _lone_cr(path: str, line: int) -> None:
+    raise ValueError(
+        f"{path}:{line}: a carriage return without a newline (old Mac line endings); save the file "
+        "with LF or CRLF line endings"
+    )
+
+
 def record_lines(path: str, chunk: int = 1 << 24) -> np.ndarray:
     """Physical line number (1-based) where each CSV record starts, header first.
 
@@ -100,13 +107,20 @@ def record_lines(path: str, chunk: int = 1 << 24) -> np.ndarray:
     """
     parts: List[np.ndarray] = []
     carry_end, carry_line, n_nl, parity, last = -1, 1, 0, 0, 0
-    offset = 0
+    offset, pending_cr = 0, False
     with open(path, "rb") as fh:
         while True:
             raw = fh.read(chunk)
             if not raw:
                 break
             b = np.frombuffer(raw, dtype=np.uint8)
+            if pending_cr and b[0] != 10:
+                _lone_cr(path, n_nl)
+            cr = np.flatnonzero(b[:-1] == 13)
+            lone = cr[b[cr + 1] != 10]
+            if len(lone):
+                _lone_cr(path, n_nl + 1 + int(np.count_nonzero(b[: lone[0]] == 10)))
+            pending_cr = bool(b[-1] == 13)
             nl = np.flatnonzero(b == 10)
             q = np.flatnonzero(b == 34)
             par = (parity + np.searchsorted(q, nl)) % 2
@@ -579,6 +593,28 @@ def _ascii_rows(b: np.ndarray) -> Any:
     return arr.cast(pa.string())
 
 
+class _TextSink:
+    """Bytes written to a text stream that has no binary buffer (stdout captured as a StringIO)."""
+
+    closed = False
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+
+    def write(self, data: Any) -> int:
+        self.stream.write(bytes(data).decode("utf-8"))
+        return len(data)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+
+def _binary(stream: Any) -> Any:
+    """The binary side of a text stream (its ``buffer``, else a decoding adapter)."""
+    buf = getattr(stream, "buffer", None)
+    return buf if buf is not None else _TextSink(stream)
+
+
 class _CsvOut:
     """CSV rows quoted only where a value needs it (RFC 4180: a delimiter, a quote or a line
     break), with pyarrow's writer: its ``"needed"`` style quotes every text value and its
@@ -642,7 +678,7 @@ def _open_writer(out: Optional[str], tmp: Optional[str], schema: Any, stdout: An
         w = pq.ParquetWriter(tmp, schema, use_dictionary=text or False)
         sink: Any = True
     else:
-        sink = open(tmp, "wb") if tmp is not None else (stdout or sys.stdout).buffer
+        sink = open(tmp, "wb") if tmp is not None else _binary(stdout or sys.stdout)
         w = _CsvOut(sink, schema)
         if tmp is None:
             sink = None
