@@ -287,6 +287,10 @@ def test_dense_equilibrium_paths_at_1e5_links_raise_memory_error_in_a_live_proce
     for name, (kind, msg) in out.items():
         # whichever path runs (dense with checked buffers, or an O(n) one) never aborts; a
         # dense buffer that cannot be had is a MemoryError with n and the bytes
-        if kind != "no error":
+        if kind == "ConvergenceError":
+            # the O(n) force-controlled Newton may find no equilibrium under a load 1e8 times the
+            # critical force of this chain: reported, never a number
+            assert name == "equilibrium_under_force" and "did not converge" in msg, (name, msg)
+        elif kind != "no error":
             assert kind == "MemoryError", (name, kind, msg)
             assert "100000 links" in msg and "bytes" in msg, (name, msg)
