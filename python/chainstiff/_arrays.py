@@ -21,6 +21,11 @@ __all__ = [
     "Rows", "as_chain", "check_option", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
 
 
+class InvalidTypeError(InvalidInputError, TypeError):  # type: ignore[misc]
+    """An argument of the wrong kind: both an :class:`InvalidInputError` (a ``ValueError``)
+    and a ``TypeError``, so either ``except`` catches it (like NumPy's ``AxisError``)."""
+
+
 def _is_vector(v: Any) -> bool:
     """Whether ``v`` reads as a 1-D array (ragged nested lists do not)."""
     try:
@@ -38,7 +43,7 @@ def as_chain(chain: Any) -> Any:
         return chain
     if isinstance(chain, (tuple, list)) and len(chain) in (2, 3) and all(_is_vector(v) for v in chain):
         return Chain(*chain)
-    raise InvalidInputError(
+    raise InvalidTypeError(
         "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "
         f"got {type(chain).__name__}"
     )
@@ -50,7 +55,7 @@ def check_option(value: Any, name: str, choices: Tuple[str, ...]) -> str:
         hint = ""
         if not isinstance(value, str) and np.ndim(value) > 0:
             hint = " (arrays go into the chain: pass a Chain or a (lengths, stiffness) tuple first)"
-        raise InvalidInputError(
+        raise (InvalidInputError if isinstance(value, str) else InvalidTypeError)(
             f"{name} must be one of {', '.join(repr(c) for c in choices)}, got {type(value).__name__}"
             f"{'' if not isinstance(value, str) else ' ' + repr(value)}{hint}"
         )
