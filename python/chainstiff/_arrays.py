@@ -15,7 +15,7 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
-from ._core import InvalidInputError
+from ._core import Chain, InvalidInputError
 
 __all__ = [
     "Rows", "as_chain", "check_option", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
@@ -37,8 +37,6 @@ def _is_vector(v: Any) -> bool:
 def as_chain(chain: Any) -> Any:
     """A :class:`~chainstiff.Chain` from a Chain or a ``(lengths, stiffness[, initial_angles])``
     tuple: the one calling convention of every function that takes a chain."""
-    from ._core import Chain
-
     if isinstance(chain, Chain):
         return chain
     if isinstance(chain, (tuple, list)) and len(chain) in (2, 3) and all(_is_vector(v) for v in chain):

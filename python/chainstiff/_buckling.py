@@ -126,8 +126,11 @@ def critical_force(chain: Chain | Tuple[Any, ...], method: str = "auto", gradien
     >>> [round(float(v), 12) for v in dk]   # F = k2 (1/L1 + 1/L2)
     [1.0, 2.0]
     """
-    c: Chain = _arrays.as_chain(chain)
-    method = _arrays.check_option(method, "method", METHODS)
+    # a Chain and the default method skip the conversions: a small chain's whole solve costs
+    # less than a Python function call
+    c: Chain = chain if type(chain) is Chain else _arrays.as_chain(chain)
+    if type(method) is not str or method != "auto":
+        method = _arrays.check_option(method, "method", METHODS)
     if gradient:
         return _design_gradient(c, method)
     f = _core.critical_force(c, method)
