@@ -119,6 +119,12 @@ impl Tgk {
         self.upper = (2.0 * gmax + self.kappa * t1) * (1.0 + 1e-12) + f64::MIN_POSITIVE;
     }
 
+    /// `(ea, eb, t)` per column of `C`, in sweep order (for the multi-shift sweep of
+    /// [`super::multishift`]).
+    pub fn coefficients(&self) -> &[[f64; 3]] {
+        &self.coef
+    }
+
     /// Number of unknowns `m = n - 1` (number of loads).
     pub fn m(&self) -> usize {
         self.coef.len()

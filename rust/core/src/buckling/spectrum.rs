@@ -87,17 +87,19 @@
 
 use super::banded::{Banded, ShapeSolver};
 use super::bidiagonal::Tgk;
+use super::dqds;
+use super::multishift;
 use super::pencil::energy_factor;
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::alloc;
 use crate::cancel;
 use crate::error::{Error, Result};
+use rayon::prelude::*;
 
-const EPS: f64 = f64::EPSILON;
-/// `(100 eps)^2`, dqds deflation tolerance.
-const TOL2: f64 = (100.0 * EPS) * (100.0 * EPS);
 /// Relative gap below which shapes are orthogonalised within a cluster.
 const CLUSTER: f64 = 1e-8;
+/// Work (loads x links) from which the certificate and the shapes fan out over the pool.
+const PARALLEL_WORK: usize = 1 << 17;
 
 fn fail(n: usize, what: &str) -> Error {
     Error::NoConvergence {
@@ -220,11 +222,11 @@ impl Spectrum {
             let ok = if run.len() % 2 == 1 {
                 let q: Vec<f64> = run.iter().step_by(2).map(|v| v * v).collect();
                 let e: Vec<f64> = run.iter().skip(1).step_by(2).map(|v| v * v).collect();
-                dqds(q, e, &mut out)?
+                dqds::eigenvalues(q, e, &mut out)?
             } else {
                 tgk_zeros += 1;
                 let (q, e) = rectangular_to_square(run);
-                dqds(q, e, &mut out)?
+                dqds::eigenvalues(q, e, &mut out)?
             };
             if !ok {
                 return Ok(None);
@@ -367,158 +369,33 @@ fn rectangular_to_square(run: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (q, e)
 }
 
-/// Outcome of one dqds transform.
-enum Step {
-    /// Accepted: `(dmin, dn, dmin1, dn1)`: the smallest pivot, the last one, and the same
-    /// without the last (the pivots of the array once its last row deflates).
-    Ok(f64, f64, f64, f64),
-    /// A pivot went negative; `last` when it was the last one, with its value.
-    Fail { last: bool, dn: f64 },
+/// Whether to fan out over the current thread pool: only on one of its workers (a caller
+/// holding no pool, such as an interpreter thread running a short call, stays on its own
+/// thread) and for work worth a task's overhead.
+fn parallel(work: usize) -> bool {
+    work >= PARALLEL_WORK && rayon::current_thread_index().is_some()
 }
 
-fn dqds_step(q: &[f64], e: &[f64], qh: &mut [f64], eh: &mut [f64], tau: f64) -> Step {
-    let n = q.len();
-    let mut d = q[0] - tau;
-    if d.is_nan() || d < 0.0 {
-        return Step::Fail {
-            last: n == 1,
-            dn: d,
-        };
-    }
-    let mut dmin = d;
-    let (mut dmin1, mut dn1) = (d, d);
-    for i in 0..n - 1 {
-        let qi = d + e[i];
-        qh[i] = qi;
-        let t = q[i + 1] / qi;
-        eh[i] = e[i] * t;
-        dmin1 = dmin;
-        dn1 = d;
-        d = d * t - tau;
-        if d.is_nan() || d < 0.0 {
-            return Step::Fail {
-                last: i + 2 == n,
-                dn: d,
-            };
-        }
-        dmin = dmin.min(d);
-    }
-    qh[n - 1] = d;
-    Step::Ok(dmin, d, dmin1, dn1)
-}
-
-/// dlasq4's case-1 shift from the bottom of the current array, `gamma` the last pivot.
-fn shift(q: &[f64], e: &[f64], dmin: f64, dn: f64) -> f64 {
-    let n = q.len();
-    if dmin < dn || n < 2 {
-        return 0.25 * dmin;
-    }
-    let mut b2 = e[n - 2] / q[n - 2];
-    if b2.is_nan() || b2 > 1.0 {
-        return 0.25 * dmin;
-    }
-    let mut a2 = b2;
-    for i in (n.saturating_sub(40)..n - 2).rev() {
-        b2 *= e[i] / q[i];
-        a2 += b2;
-        if 100.0 * b2 < a2 || a2 > 0.563 {
-            break;
-        }
-    }
-    a2 *= 1.05;
-    if a2 < 0.563 {
-        dn * (1.0 - a2.sqrt()) / (1.0 + a2)
+/// Runs `f` on each chunk, in parallel when [`parallel`] (with the caller's cancellation
+/// token installed in every task), in order otherwise; the first error wins.
+fn for_chunks<T: Send, F>(items: &mut [T], chunk: usize, work: usize, f: F) -> Result<()>
+where
+    F: Fn(usize, &mut [T]) -> Result<()> + Sync,
+{
+    if parallel(work) {
+        let token = cancel::current();
+        items
+            .par_chunks_mut(chunk)
+            .enumerate()
+            .try_for_each(|(c, part)| match &token {
+                Some(t) => cancel::scope(t, || f(c * chunk, part)),
+                None => f(c * chunk, part),
+            })
     } else {
-        0.25 * dmin
-    }
-}
-
-/// Eigenvalues of the qd array `(q, e)` (`B^T B` of the square bidiagonal with squared
-/// diagonal `q` and squared off-diagonal `e`, all positive), appended to `out`. Returns
-/// false past the iteration cap.
-fn dqds(mut q: Vec<f64>, mut e: Vec<f64>, out: &mut Vec<f64>) -> Result<bool> {
-    let len = q.len();
-    // exact power-of-two scaling to ~1
-    let mx = q.iter().chain(&e).fold(0.0f64, |a, &v| a.max(v));
-    if !(mx > 0.0 && mx.is_finite()) {
-        return Ok(false);
-    }
-    let scale = 2f64.powi(-(mx.log2().round() as i32));
-    q.iter_mut().chain(e.iter_mut()).for_each(|v| *v *= scale);
-    let mut qh = vec![0.0; len];
-    let mut eh = vec![0.0; len.saturating_sub(1)];
-    let mut n = len;
-    let mut sigma = 0.0f64;
-    let cap = 60 * len + 100;
-    let mut passes = 0usize;
-    let mut prev: Option<(f64, f64)> = None; // (dmin, dn) of the current array
-    let mut prev1: Option<(f64, f64)> = None; // the same once the last row deflates
-    let push = |out: &mut Vec<f64>, v: f64| out.push(v / scale);
-    loop {
-        // deflation at the bottom
-        loop {
-            if n == 0 {
-                return Ok(true);
-            }
-            if n == 1 {
-                push(out, sigma + q[0]);
-                n = 0;
-                continue;
-            }
-            if e[n - 2] <= TOL2 * (sigma + q[n - 1]) {
-                push(out, sigma + q[n - 1]);
-                n -= 1;
-                prev = prev1.take();
-                continue;
-            }
-            if n == 2 {
-                let (q1, q2, ee) = (q[0], q[1], e[0]);
-                let dq = q1 - q2;
-                let disc = dq * dq + ee * (2.0 * (q1 + q2) + ee);
-                let big = 0.5 * ((q1 + q2 + ee) + disc.sqrt());
-                let small = (q1 * q2) / big;
-                push(out, sigma + big);
-                push(out, sigma + small);
-                n = 0;
-                continue;
-            }
-            break;
+        for (c, part) in items.chunks_mut(chunk).enumerate() {
+            f(c * chunk, part)?;
         }
-        cancel::check()?;
-        let mut tau = match prev {
-            Some((dmin, dn)) => shift(&q[..n], &e[..n - 1], dmin.min(dn), dn),
-            None => 0.0,
-        };
-        let mut fails = 0;
-        loop {
-            passes += 1;
-            if passes > cap {
-                return Ok(false);
-            }
-            match dqds_step(&q[..n], &e[..n - 1], &mut qh[..n], &mut eh[..n - 1], tau) {
-                Step::Ok(dmin, dn, dmin1, dn1) => {
-                    sigma += tau;
-                    std::mem::swap(&mut q, &mut qh);
-                    std::mem::swap(&mut e, &mut eh);
-                    prev = Some((dmin, dn));
-                    prev1 = Some((dmin1, dn1));
-                    break;
-                }
-                Step::Fail { last, dn } => {
-                    fails += 1;
-                    tau = if fails >= 3 || tau == 0.0 {
-                        0.0
-                    } else if last {
-                        ((tau + dn) * (1.0 - 2.0 * EPS)).max(0.0)
-                    } else {
-                        0.25 * tau
-                    };
-                    if fails > 3 {
-                        return Ok(false);
-                    }
-                }
-            }
-        }
+        Ok(())
     }
 }
 
@@ -539,19 +416,38 @@ pub fn loads(lengths: &[f64], stiffness: &[f64], count: Option<usize>) -> Result
     let mut tgk = Tgk::default();
     tgk.setup(lengths, stiffness);
     let delta = 1e-13 * (m as f64 / 1e4).sqrt().max(1.0);
-    let count_at = |s: f64| {
-        tgk.count(s)
-            .ok_or_else(|| fail(n, "overflow in the Sturm sweep"))
-    };
-    let mut banded: Option<Banded> = None;
-    #[allow(clippy::needless_range_loop)] // v[j] is replaced in the loop
-    for j in zeros..take {
-        if j % 64 == 0 {
-            cancel::check()?;
+    // Certificate: exactly j loads below v_j (1 - delta) and j + 1 below v_j (1 + delta),
+    // W / 2 loads (two shifts each) per multi-shift sweep.
+    let half = multishift::W / 2;
+    let mut certified: Vec<(f64, bool)> = v[zeros..].iter().map(|&x| (x, false)).collect();
+    let work = certified.len() * n;
+    for_chunks(&mut certified, half * 16, work, |start, part| {
+        cancel::check()?;
+        for (g, group) in part.chunks_mut(half).enumerate() {
+            let mut s = [1.0; multishift::W];
+            for (i, &(x, _)) in group.iter().enumerate() {
+                s[2 * i] = x * (1.0 - delta);
+                s[2 * i + 1] = x * (1.0 + delta);
+            }
+            let c = multishift::counts(&tgk, &s);
+            for (i, slot) in group.iter_mut().enumerate() {
+                let j = zeros + start + g * half + i;
+                let (lo, hi) = (c[2 * i], c[2 * i + 1]);
+                if lo.is_none() || hi.is_none() {
+                    return Err(fail(n, "overflow in the Sturm sweep"));
+                }
+                slot.1 = slot.0 > 0.0 && lo.is_some_and(|c| c <= j) && hi.is_some_and(|c| c > j);
+            }
         }
-        let x = v[j];
-        let ok = x > 0.0 && count_at(x * (1.0 - delta))? <= j && count_at(x * (1.0 + delta))? > j;
+        Ok(())
+    })?;
+    let mut banded: Option<Banded> = None;
+    for (i, &(_, ok)) in certified.iter().enumerate() {
         if !ok {
+            let j = zeros + i;
+            if j % 64 == 0 {
+                cancel::check()?;
+            }
             let b = banded.get_or_insert_with(Banded::new);
             v[j] = b.load(lengths, stiffness, j)?;
         }
@@ -601,6 +497,13 @@ pub fn lowest_loads(
 /// banded solver's Laguerre iteration for a few modes of a long chain) and twisted-
 /// factorisation shapes. Errors: [`Error::OutOfMemory`] when the `count x n` angles cannot be
 /// allocated, [`Error::NoConvergence`] when a shape fails its Rayleigh check.
+///
+/// Well-separated loads (relative gap above `1e-8` to both neighbours) take their shapes
+/// [`multishift::W`] at a time ([`multishift::twisted`]), in parallel over the current thread
+/// pool for long chains; mechanism modes, clusters and any shape that fails its Rayleigh
+/// check are then done one by one (orthogonalised within their cluster, inverse iteration
+/// as the fallback). Each mode's numbers depend only on the chain and its load, never on
+/// the grouping, so 1 or N threads give the same bits.
 pub fn analysis(
     lengths: &[f64],
     stiffness: &[f64],
@@ -622,6 +525,55 @@ pub fn analysis(
     )?);
     let loads = lowest_loads(&mut Banded::new(), lengths, stiffness, take)?;
     let sp = Spectrum::new(lengths, stiffness)?;
+    let separated = |j: usize| {
+        let x = loads[j];
+        x > 0.0
+            && (j == 0 || x - loads[j - 1] > CLUSTER * x)
+            && loads.get(j + 1).map_or(true, |&y| y - x > CLUSTER * y)
+    };
+    // the modes of well-separated loads, W at a time
+    let mut slots: Vec<Option<Mode>> = alloc::try_filled("the buckling modes", n, take, None)?;
+    let simple: Vec<usize> = (0..take).filter(|&j| separated(j)).collect();
+    let mut groups: Vec<(&[usize], Vec<Option<Mode>>)> = simple
+        .chunks(multishift::W)
+        .map(|g| (g, Vec::new()))
+        .collect();
+    let b = multishift::Bidiagonal {
+        q: &sp.q,
+        ee: &sp.ee,
+        de: &sp.de,
+        pivmin: sp.pivmin,
+    };
+    let work = simple.len() * n;
+    for_chunks(&mut groups, 4, work, |_, part| {
+        cancel::check()?;
+        let mut work = multishift::TwistedWork::default();
+        let mut z = alloc::try_filled("the twisted factorisation", n, multishift::W * m, 0.0)?;
+        let mut q = alloc::try_filled("the twisted factorisation", n, n, 0.0)?;
+        for (group, modes) in part.iter_mut() {
+            let mut lambda = [loads[group[0]]; multishift::W];
+            for (i, &j) in group.iter().enumerate() {
+                lambda[i] = loads[j];
+            }
+            let mut ok = [false; multishift::W];
+            multishift::twisted(b, &lambda, &mut work, &mut z, &mut ok);
+            for (i, &j) in group.iter().enumerate() {
+                let mut mode = None;
+                if ok[i] {
+                    sp.angles(lengths, &z[i * m..(i + 1) * m], &mut q);
+                    mode = checked_mode(lengths, stiffness, &q, loads[j], j == 0)?;
+                }
+                modes.push(mode);
+            }
+        }
+        Ok(())
+    })?;
+    for (group, modes) in groups {
+        for (&j, mode) in group.iter().zip(modes) {
+            slots[j] = mode;
+        }
+    }
+    // mechanisms, clusters and failed shapes, one by one
     let what = "the twisted factorisation";
     let mut sc = Scratch {
         lp: alloc::try_filled(what, n, m, 0.0)?,
@@ -634,8 +586,11 @@ pub fn analysis(
     let mut fallback: Option<ShapeSolver> = None;
     // z of the current cluster, for orthogonalisation
     let mut cluster: Vec<Vec<f64>> = Vec::new();
-    let mut modes: Vec<Mode> = alloc::try_with_capacity("the buckling modes", n, take)?;
     for (j, &load) in loads.iter().enumerate() {
+        if slots[j].is_some() {
+            cluster.clear();
+            continue;
+        }
         cancel::check()?;
         if load == 0.0 {
             let f = fallback.get_or_insert_with(|| ShapeSolver::new(lengths, stiffness));
@@ -681,15 +636,14 @@ pub fn analysis(
             cluster.push(z.clone());
         }
         sp.angles(lengths, &z, &mut q);
-        let mut mode = make_mode(lengths, stiffness, alloc_copy(&q, n)?, None, load, j == 0);
-        let miss = (mode.energy_factor - load).abs();
-        if load > 0.0 && (miss.is_nan() || miss > 1e-6 * load) {
-            return Err(fail(n, "the mode shape did not converge"));
-        }
-        if (mode.energy_factor - load).abs() > 1e-12 * load || !mode.energy_factor.is_finite() {
-            mode.energy_factor = load;
-        }
-        modes.push(mode);
+        let mode = checked_mode(lengths, stiffness, &q, load, j == 0)?
+            .ok_or_else(|| fail(n, "the mode shape did not converge"))?;
+        slots[j] = Some(mode);
+    }
+    let mut modes: Vec<Mode> = alloc::try_with_capacity("the buckling modes", n, take)?;
+    modes.extend(slots.into_iter().flatten());
+    if modes.len() != take {
+        return Err(fail(n, "a mode shape is missing"));
     }
     Ok(BucklingAnalysis {
         critical_force: loads.first().copied().unwrap_or(0.0),
@@ -697,6 +651,28 @@ pub fn analysis(
         eigenvalues: None,
         method: Method::Banded,
     })
+}
+
+/// The mode of the joint angles `q` at `load`, or `None` when its Rayleigh quotient misses
+/// the load by more than `1e-6` relative (a shape that must be recomputed). The energy
+/// factor is reported as the certified load where the two agree to `1e-12`.
+fn checked_mode(
+    lengths: &[f64],
+    stiffness: &[f64],
+    q: &[f64],
+    load: f64,
+    stable: bool,
+) -> Result<Option<Mode>> {
+    let n = lengths.len();
+    let mut mode = make_mode(lengths, stiffness, alloc_copy(q, n)?, None, load, stable);
+    let miss = (mode.energy_factor - load).abs();
+    if load > 0.0 && (miss.is_nan() || miss > 1e-6 * load) {
+        return Ok(None);
+    }
+    if miss > 1e-12 * load || !mode.energy_factor.is_finite() {
+        mode.energy_factor = load;
+    }
+    Ok(Some(mode))
 }
 
 fn alloc_copy(q: &[f64], n: usize) -> Result<Vec<f64>> {
