@@ -148,6 +148,7 @@ def _design_gradient(chain: Chain, method: str) -> Any:
 
 
 def _mode(d: dict) -> Mode:
+    d["angles"].setflags(write=False)  # the core's fresh array: Mode keeps it without a copy
     return Mode(**d)
 
 

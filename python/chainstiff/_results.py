@@ -70,6 +70,13 @@ class _Value:
 
 
 def _frozen(a: object, dtype: type = float) -> np.ndarray:
+    if (
+        type(a) is np.ndarray
+        and a.dtype == dtype
+        and a.flags.owndata
+        and not a.flags.writeable
+    ):
+        return a  # already a read-only array of its own (fresh from the core)
     arr: np.ndarray = np.array(a, dtype=dtype, copy=True)
     arr.setflags(write=False)
     return arr

@@ -71,6 +71,47 @@ pub fn mode_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// `(half_waves(&mode_lateral(lengths, q)), signs(q))` without the intermediate vector: the
+/// same lateral displacements, thresholds and counts, in two passes.
+pub fn mode_descriptors(lengths: &[f64], q: &[f64]) -> (usize, String) {
+    let inner = lengths.len().min(q.len()).saturating_sub(1);
+    let (mut theta, mut y, mut dmax, mut qmax) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (j, (&l, &qj)) in lengths.iter().zip(q).enumerate() {
+        qmax = qmax.max(qj.abs());
+        if j < inner {
+            theta += qj;
+            y += l * theta;
+            dmax = dmax.max(y.abs());
+        }
+    }
+    for &qj in &q[lengths.len().min(q.len())..] {
+        qmax = qmax.max(qj.abs());
+    }
+    let mut signs = String::with_capacity(q.len());
+    let (mut theta, mut y) = (0.0f64, 0.0f64);
+    let (mut changes, mut last) = (0usize, 0.0f64);
+    for (j, &qj) in q.iter().enumerate() {
+        signs.push(if qmax == 0.0 || qj.abs() <= ZERO_REL * qmax {
+            '0'
+        } else if qj > 0.0 {
+            '+'
+        } else {
+            '-'
+        });
+        if j < inner {
+            theta += qj;
+            y += lengths[j] * theta;
+            if !(dmax == 0.0 || y.abs() <= ZERO_REL * dmax) {
+                if last != 0.0 && y.signum() != last {
+                    changes += 1;
+                }
+                last = y.signum();
+            }
+        }
+    }
+    (1 + changes, signs)
+}
+
 /// Signed distances of the inner nodes `1..n-1` of a configuration from its chord (the
 /// line from the base to the tip), positive to the left of the chord. Empty for fewer than
 /// two links (or angles).
@@ -118,6 +159,21 @@ pub fn equilibrium_label(lengths: &[f64], q: &[f64]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn descriptors_equal_the_separate_rules() {
+        let l = [1.0, 0.5, 2.0, 0.7, 1.3, 0.9];
+        for q in [
+            vec![0.3, -0.2, 0.9, 0.1, -0.4, 0.2],
+            vec![0.0, 1.0, -1.0, 1.0, -1.0, 0.5],
+            vec![1.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+            vec![0.0; 6],
+            vec![1e-12, 1.0, -2.0, 1.0, 1e-10, -1.0],
+        ] {
+            let want = (half_waves(&mode_lateral(&l, &q)), signs(&q));
+            assert_eq!(mode_descriptors(&l, &q), want, "{q:?}");
+        }
+    }
 
     #[test]
     fn paper_table3_shapes() {

@@ -116,3 +116,49 @@ fn too_many_modes_is_out_of_memory_not_an_abort() {
     );
     assert!(msg.contains("count="), "{msg}");
 }
+
+/// On a thread pool the loads and shapes of a long chain are computed with dqds and the
+/// shapes overlapped, the shapes fanned out over the workers: the same bits as one thread,
+/// on chains with well-separated loads, with clusters (localised modes of a quasi-periodic
+/// chain) and with mechanism modes.
+#[test]
+fn a_thread_pool_gives_the_same_modes() {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let mut seed = 11u64;
+    for case in 0..4 {
+        let n = 700;
+        let l: Vec<f64> = (0..n)
+            .map(|i| match case {
+                0 => 1.0,
+                1 => 1.0 + 0.3 * ((i * 7919) % 13) as f64 / 13.0,
+                _ => 10f64.powf(2.0 * lcg(&mut seed) - 1.0),
+            })
+            .collect();
+        let mut k: Vec<f64> = (0..n)
+            .map(|i| match case {
+                0 => 1.0,
+                1 => 1.0 + 0.5 * ((i * 104729) % 17) as f64 / 17.0,
+                _ => 10f64.powf(6.0 * lcg(&mut seed) - 3.0),
+            })
+            .collect();
+        if case != 2 {
+            k[0] = 0.0;
+        }
+        if case == 3 {
+            k[100] = 0.0;
+            k[400] = 0.0;
+        }
+        let one = spectrum::analysis(&l, &k, None).unwrap();
+        let two = pool.install(|| spectrum::analysis(&l, &k, None).unwrap());
+        assert_eq!(one.modes.len(), n - 1);
+        assert!(one == two, "case {case}: the pool changed the modes");
+        // and the loads are the certified ones
+        let want = Banded::new().loads(&l, &k, 5).unwrap();
+        for (m, w) in one.modes.iter().zip(&want) {
+            assert!(m.load == *w || rel(m.load, *w) < 1e-13, "case {case}");
+        }
+    }
+}

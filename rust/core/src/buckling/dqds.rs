@@ -345,9 +345,15 @@ fn choose_shift(
 }
 
 /// Appends the eigenvalues of `B^T B` for the positive qd array `(q, e)` (`e.len() + 1 ==
-/// q.len()`) to `out`, in no particular order. Returns `Ok(false)` past the iteration cap or
-/// on a non-finite array, [`crate::Error::Interrupted`] when cancelled.
-pub(crate) fn eigenvalues(mut q: Vec<f64>, mut e: Vec<f64>, out: &mut Vec<f64>) -> Result<bool> {
+/// q.len()`) to `out`, in the order they converge (mostly ascending: the accumulated shift
+/// only grows), handing each to `tap` as it converges. Returns `Ok(false)` past the
+/// iteration cap or on a non-finite array, [`crate::Error::Interrupted`] when cancelled.
+pub(crate) fn eigenvalues(
+    mut q: Vec<f64>,
+    mut e: Vec<f64>,
+    out: &mut Vec<f64>,
+    tap: &mut dyn FnMut(f64),
+) -> Result<bool> {
     let len = q.len();
     if len == 0 {
         return Ok(true);
@@ -362,7 +368,10 @@ pub(crate) fn eigenvalues(mut q: Vec<f64>, mut e: Vec<f64>, out: &mut Vec<f64>) 
     e.push(0.0);
     let mut qp = vec![0.0; len];
     let mut ep = vec![0.0; len];
-    let push = |out: &mut Vec<f64>, v: f64| out.push(v / scale);
+    let mut push = |out: &mut Vec<f64>, v: f64| {
+        out.push(v / scale);
+        tap(v / scale);
+    };
     let mut n = len;
     let mut sigma = 0.0f64;
     let cap = 60 * len + 100;
@@ -470,7 +479,7 @@ mod tests {
         // each to O(n eps) relative
         for n in [3usize, 4, 7, 50, 300] {
             let mut out = Vec::new();
-            assert!(eigenvalues(vec![1.0; n], vec![1.0; n - 1], &mut out).unwrap());
+            assert!(eigenvalues(vec![1.0; n], vec![1.0; n - 1], &mut out, &mut |_| {}).unwrap());
             out.sort_by(|a, b| a.total_cmp(b));
             let mut want: Vec<f64> = (1..=n)
                 .map(|j| {
@@ -493,7 +502,7 @@ mod tests {
         let q: Vec<f64> = (0..n).map(|i| 10f64.powi(-2 * i)).collect();
         let e: Vec<f64> = (0..n - 1).map(|i| 1e-3 * 10f64.powi(-2 * i - 2)).collect();
         let mut out = Vec::new();
-        assert!(eigenvalues(q.clone(), e.clone(), &mut out).unwrap());
+        assert!(eigenvalues(q.clone(), e.clone(), &mut out, &mut |_| {}).unwrap());
         out.sort_by(|a, b| a.total_cmp(b));
         // det(B^T B) = prod q_i exactly
         let logdet: f64 = q.iter().map(|v| v.ln()).sum();

@@ -150,8 +150,14 @@ pub(crate) fn make_mode(
     stable: bool,
 ) -> Mode {
     let mut fy = fy.unwrap_or_else(|| pencil::transverse_reaction(lengths, stiffness, &q, load));
-    let norm = (q.iter().map(|v| v * v).sum::<f64>() + fy * fy).sqrt();
-    let qmax = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    // the sum of squares and the largest entry in one pass (each in the order of a plain
+    // sum and fold)
+    let (mut sq, mut qmax) = (0.0f64, 0.0f64);
+    for &v in &q {
+        sq += v * v;
+        qmax = qmax.max(v.abs());
+    }
+    let norm = (sq + fy * fy).sqrt();
     let first = q
         .iter()
         .find(|v| v.abs() > 1e-8 * qmax)
@@ -161,8 +167,7 @@ pub(crate) fn make_mode(
     q.iter_mut().for_each(|v| *v *= s);
     fy *= s;
     let energy_factor = pencil::energy_factor(lengths, stiffness, &q);
-    let half_waves = shape::half_waves(&shape::mode_lateral(lengths, &q));
-    let signs = shape::signs(&q);
+    let (half_waves, signs) = shape::mode_descriptors(lengths, &q);
     let label = shape::label(half_waves, &signs);
     Mode {
         load,

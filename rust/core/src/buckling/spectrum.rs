@@ -200,6 +200,11 @@ impl Spectrum {
     /// Every load, ascending, from dqds on the blocks of `B'` (uncertified), and the number
     /// of zero loads. `Ok(None)` when dqds exceeds its iteration cap.
     pub fn dqds_loads(&self) -> Result<Option<(Vec<f64>, usize)>> {
+        self.dqds_loads_tapped(&mut |_| {})
+    }
+
+    /// [`Spectrum::dqds_loads`], handing each non-zero load to `tap` as dqds finds it.
+    fn dqds_loads_tapped(&self, tap: &mut dyn FnMut(f64)) -> Result<Option<(Vec<f64>, usize)>> {
         let m = self.n - 1;
         let mut out = alloc::try_with_capacity("the buckling loads", self.n, m)?;
         let mut tgk_zeros = 0usize;
@@ -222,11 +227,11 @@ impl Spectrum {
             let ok = if run.len() % 2 == 1 {
                 let q: Vec<f64> = run.iter().step_by(2).map(|v| v * v).collect();
                 let e: Vec<f64> = run.iter().skip(1).step_by(2).map(|v| v * v).collect();
-                dqds::eigenvalues(q, e, &mut out)?
+                dqds::eigenvalues(q, e, &mut out, tap)?
             } else {
                 tgk_zeros += 1;
                 let (q, e) = rectangular_to_square(run);
-                dqds::eigenvalues(q, e, &mut out)?
+                dqds::eigenvalues(q, e, &mut out, tap)?
             };
             if !ok {
                 return Ok(None);
@@ -415,7 +420,7 @@ pub fn loads(lengths: &[f64], stiffness: &[f64], count: Option<usize>) -> Result
     v.truncate(take);
     let mut tgk = Tgk::default();
     tgk.setup(lengths, stiffness);
-    let delta = 1e-13 * (m as f64 / 1e4).sqrt().max(1.0);
+    let delta = certificate_delta(m);
     // Certificate: exactly j loads below v_j (1 - delta) and j + 1 below v_j (1 + delta),
     // W / 2 loads (two shifts each) per multi-shift sweep.
     let half = multishift::W / 2;
@@ -523,8 +528,20 @@ pub fn analysis(
         n,
         take.saturating_mul(n).saturating_mul(2),
     )?);
-    let loads = lowest_loads(&mut Banded::new(), lengths, stiffness, take)?;
     let sp = Spectrum::new(lengths, stiffness)?;
+    let dqds_path = take.saturating_mul(4) > m || m <= 64;
+    let piped = if dqds_path && parallel(take.saturating_mul(n)) {
+        pipelined(lengths, stiffness, &sp, take)?
+    } else {
+        None
+    };
+    let (loads, mut slots) = match piped {
+        Some(v) => v,
+        None => (
+            lowest_loads(&mut Banded::new(), lengths, stiffness, take)?,
+            alloc::try_filled("the buckling modes", n, take, None)?,
+        ),
+    };
     let separated = |j: usize| {
         let x = loads[j];
         x > 0.0
@@ -532,44 +549,29 @@ pub fn analysis(
             && loads.get(j + 1).map_or(true, |&y| y - x > CLUSTER * y)
     };
     // the modes of well-separated loads, W at a time
-    let mut slots: Vec<Option<Mode>> = alloc::try_filled("the buckling modes", n, take, None)?;
-    let simple: Vec<usize> = (0..take).filter(|&j| separated(j)).collect();
-    let mut groups: Vec<(&[usize], Vec<Option<Mode>>)> = simple
+    let mut todo: Vec<(usize, f64)> = Vec::new();
+    for j in 0..take {
+        if !separated(j) {
+            slots[j] = None;
+        } else if slots[j].is_none() {
+            todo.push((j, loads[j]));
+        }
+    }
+    let mut groups: Vec<LaneGroup<'_>> = todo
         .chunks(multishift::W)
         .map(|g| (g, Vec::new()))
         .collect();
-    let b = multishift::Bidiagonal {
-        q: &sp.q,
-        ee: &sp.ee,
-        de: &sp.de,
-        pivmin: sp.pivmin,
-    };
-    let work = simple.len() * n;
+    let work = todo.len() * n;
     for_chunks(&mut groups, 4, work, |_, part| {
         cancel::check()?;
-        let mut work = multishift::TwistedWork::default();
-        let mut z = alloc::try_filled("the twisted factorisation", n, multishift::W * m, 0.0)?;
-        let mut q = alloc::try_filled("the twisted factorisation", n, n, 0.0)?;
+        let mut lanes = LaneShapes::new(n)?;
         for (group, modes) in part.iter_mut() {
-            let mut lambda = [loads[group[0]]; multishift::W];
-            for (i, &j) in group.iter().enumerate() {
-                lambda[i] = loads[j];
-            }
-            let mut ok = [false; multishift::W];
-            multishift::twisted(b, &lambda, &mut work, &mut z, &mut ok);
-            for (i, &j) in group.iter().enumerate() {
-                let mut mode = None;
-                if ok[i] {
-                    sp.angles(lengths, &z[i * m..(i + 1) * m], &mut q);
-                    mode = checked_mode(lengths, stiffness, &q, loads[j], j == 0)?;
-                }
-                modes.push(mode);
-            }
+            lanes.modes(&sp, lengths, stiffness, group, modes)?;
         }
         Ok(())
     })?;
     for (group, modes) in groups {
-        for (&j, mode) in group.iter().zip(modes) {
+        for (&(j, _), mode) in group.iter().zip(modes) {
             slots[j] = mode;
         }
     }
@@ -636,12 +638,15 @@ pub fn analysis(
             cluster.push(z.clone());
         }
         sp.angles(lengths, &z, &mut q);
-        let mode = checked_mode(lengths, stiffness, &q, load, j == 0)?
+        let mode = checked_mode(lengths, stiffness, &q, load)?
             .ok_or_else(|| fail(n, "the mode shape did not converge"))?;
         slots[j] = Some(mode);
     }
     let mut modes: Vec<Mode> = alloc::try_with_capacity("the buckling modes", n, take)?;
     modes.extend(slots.into_iter().flatten());
+    for (j, mode) in modes.iter_mut().enumerate() {
+        mode.stable = j == 0;
+    }
     if modes.len() != take {
         return Err(fail(n, "a mode shape is missing"));
     }
@@ -656,15 +661,9 @@ pub fn analysis(
 /// The mode of the joint angles `q` at `load`, or `None` when its Rayleigh quotient misses
 /// the load by more than `1e-6` relative (a shape that must be recomputed). The energy
 /// factor is reported as the certified load where the two agree to `1e-12`.
-fn checked_mode(
-    lengths: &[f64],
-    stiffness: &[f64],
-    q: &[f64],
-    load: f64,
-    stable: bool,
-) -> Result<Option<Mode>> {
+fn checked_mode(lengths: &[f64], stiffness: &[f64], q: &[f64], load: f64) -> Result<Option<Mode>> {
     let n = lengths.len();
-    let mut mode = make_mode(lengths, stiffness, alloc_copy(q, n)?, None, load, stable);
+    let mut mode = make_mode(lengths, stiffness, alloc_copy(q, n)?, None, load, false);
     let miss = (mode.energy_factor - load).abs();
     if load > 0.0 && (miss.is_nan() || miss > 1e-6 * load) {
         return Ok(None);
@@ -673,6 +672,189 @@ fn checked_mode(
         mode.energy_factor = load;
     }
     Ok(Some(mode))
+}
+
+/// Up to [`multishift::W`] loads `(index, load)` and their modes.
+type LaneGroup<'a> = (&'a [(usize, f64)], Vec<Option<Mode>>);
+
+/// Work arrays for the shapes of [`multishift::W`] loads at a time.
+struct LaneShapes {
+    work: multishift::TwistedWork,
+    z: Vec<f64>,
+    q: Vec<f64>,
+}
+
+impl LaneShapes {
+    fn new(n: usize) -> Result<Self> {
+        let what = "the twisted factorisation";
+        Ok(LaneShapes {
+            work: multishift::TwistedWork::default(),
+            z: alloc::try_filled(what, n, multishift::W * (n - 1), 0.0)?,
+            q: alloc::try_filled(what, n, n, 0.0)?,
+        })
+    }
+
+    /// The checked modes ([`checked_mode`]) of up to `W` loads `(index, load)`, appended to
+    /// `out` (`None` for a shape to recompute one by one).
+    fn modes(
+        &mut self,
+        sp: &Spectrum,
+        lengths: &[f64],
+        stiffness: &[f64],
+        group: &[(usize, f64)],
+        out: &mut Vec<Option<Mode>>,
+    ) -> Result<()> {
+        let m = sp.n - 1;
+        let mut lambda = [group[0].1; multishift::W];
+        for (i, &(_, x)) in group.iter().enumerate() {
+            lambda[i] = x;
+        }
+        let mut ok = [false; multishift::W];
+        let b = multishift::Bidiagonal {
+            q: &sp.q,
+            ee: &sp.ee,
+            de: &sp.de,
+            pivmin: sp.pivmin,
+        };
+        multishift::twisted(b, &lambda, &mut self.work, &mut self.z, &mut ok);
+        for (i, &(_, x)) in group.iter().enumerate() {
+            let mut mode = None;
+            if ok[i] && x > 0.0 {
+                sp.angles(lengths, &self.z[i * m..(i + 1) * m], &mut self.q);
+                mode = checked_mode(lengths, stiffness, &self.q, x)?;
+            }
+            out.push(mode);
+        }
+        Ok(())
+    }
+}
+
+/// A load from dqds with its two certificate counts and its shape.
+struct Found {
+    load: f64,
+    lo: Option<usize>,
+    hi: Option<usize>,
+    mode: Option<Mode>,
+}
+
+/// Every load and most shapes with dqds and the shapes overlapped: dqds runs on this
+/// thread and hands each load as it converges to a task on the pool, which counts its
+/// certificate and computes its shape meanwhile. The loads are then certified exactly as
+/// [`loads`] does (same counts, same recomputation, same order, the same critical force)
+/// and each shape is the one the one-thread path computes for that load, so the result
+/// does not depend on the threads. `Ok(None)` where dqds fails or its output is not what
+/// [`loads`] certifies (the caller then takes the plain path).
+#[allow(clippy::type_complexity)]
+fn pipelined(
+    lengths: &[f64],
+    stiffness: &[f64],
+    sp: &Spectrum,
+    take: usize,
+) -> Result<Option<(Vec<f64>, Vec<Option<Mode>>)>> {
+    const W: usize = multishift::W;
+    let n = lengths.len();
+    let m = n - 1;
+    let mut tgk = Tgk::default();
+    tgk.setup(lengths, stiffness);
+    let delta = certificate_delta(m);
+    let (tx, rx) = std::sync::mpsc::channel::<Vec<f64>>();
+    let token = cancel::current();
+    let (produced, consumed) = rayon::join(
+        move || {
+            let mut batch = Vec::with_capacity(W);
+            let r = sp.dqds_loads_tapped(&mut |x| {
+                batch.push(x);
+                if batch.len() == W {
+                    let _ = tx.send(std::mem::replace(&mut batch, Vec::with_capacity(W)));
+                }
+            });
+            if !batch.is_empty() {
+                let _ = tx.send(batch);
+            }
+            r
+        },
+        || {
+            let run = || -> Result<Vec<Found>> {
+                let mut lanes = LaneShapes::new(n)?;
+                let mut found = Vec::new();
+                let mut modes = Vec::with_capacity(W);
+                for batch in rx {
+                    cancel::check()?;
+                    let mut c = Vec::with_capacity(2 * W);
+                    for part in batch.chunks(W / 2) {
+                        let mut s = [1.0; W];
+                        for (i, &x) in part.iter().enumerate() {
+                            s[2 * i] = x * (1.0 - delta);
+                            s[2 * i + 1] = x * (1.0 + delta);
+                        }
+                        c.extend_from_slice(&multishift::counts(&tgk, &s)[..2 * part.len()]);
+                    }
+                    let group: Vec<(usize, f64)> = batch.iter().map(|&x| (0, x)).collect();
+                    modes.clear();
+                    lanes.modes(sp, lengths, stiffness, &group, &mut modes)?;
+                    for (i, (&x, mode)) in batch.iter().zip(modes.drain(..)).enumerate() {
+                        found.push(Found {
+                            load: x,
+                            lo: c[2 * i],
+                            hi: c[2 * i + 1],
+                            mode,
+                        });
+                    }
+                }
+                Ok(found)
+            };
+            match &token {
+                Some(t) => cancel::scope(t, run),
+                None => run(),
+            }
+        },
+    );
+    let found = consumed?;
+    let Some((v, zeros)) = produced? else {
+        return Ok(None);
+    };
+    if zeros != passive_count(stiffness).saturating_sub(1).min(m) {
+        return Ok(None);
+    }
+    let mut found = found;
+    found.sort_by(|a, b| a.load.total_cmp(&b.load));
+    if found.len() != m - zeros || found.iter().zip(&v[zeros..]).any(|(f, &x)| f.load != x) {
+        return Ok(None);
+    }
+    let mut pairs: Vec<(f64, Option<Mode>)> = v[..take].iter().map(|&x| (x, None)).collect();
+    let mut banded: Option<Banded> = None;
+    for j in zeros..take {
+        let f = &mut found[j - zeros];
+        let (Some(lo), Some(hi)) = (f.lo, f.hi) else {
+            return Err(fail(n, "overflow in the Sturm sweep"));
+        };
+        if f.load > 0.0 && lo <= j && hi > j {
+            pairs[j].1 = f.mode.take();
+        } else {
+            if j % 64 == 0 {
+                cancel::check()?;
+            }
+            let b = banded.get_or_insert_with(Banded::new);
+            pairs[j].0 = b.load(lengths, stiffness, j)?;
+        }
+    }
+    // a recomputed load may have moved past a neighbour: keep the order
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if zeros == 0 && take > 0 {
+        // the critical force exactly as `critical_force` reports it (see `loads`)
+        let first = banded
+            .get_or_insert_with(Banded::new)
+            .critical_force(lengths, stiffness)?;
+        if first <= pairs.get(1).map_or(f64::INFINITY, |p| p.0) && first != pairs[0].0 {
+            pairs[0] = (first, None);
+        }
+    }
+    Ok(Some(pairs.into_iter().unzip()))
+}
+
+/// Relative half-width of the certificate interval of a load of a chain of `m + 1` links.
+fn certificate_delta(m: usize) -> f64 {
+    1e-13 * (m as f64 / 1e4).sqrt().max(1.0)
 }
 
 fn alloc_copy(q: &[f64], n: usize) -> Result<Vec<f64>> {
