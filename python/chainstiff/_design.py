@@ -439,7 +439,8 @@ def optimize_stiffness(
     if x0 is None:  # the feasible set has (numerically) no interior: the upper bounds
         x = big.copy()
     else:
-        x, iterations = _barrier(scipy, Ln, x0, w, xlo, xhi, free, tol, max_iter)
+        with _one_blas_thread():
+            x, iterations = _barrier(scipy, Ln, x0, w, xlo, xhi, free, tol, max_iter)
 
     # Certificate: exact feasibility by the banded solver, then the dual bound.
     x = _make_feasible(fc, x, xlo, xhi, big)
@@ -472,6 +473,18 @@ def optimize_stiffness(
     )
 
 
+def _one_blas_thread() -> Any:
+    """One BLAS thread for the barrier's dense Cholesky solves (with threadpoolctl, when
+    installed): many threads gain little at these sizes and stall when the cores are busy."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _rescale_mode(m: Any, F: float, L: np.ndarray, k: np.ndarray) -> Any:
     from ._results import Mode
 
@@ -493,7 +506,15 @@ def _make_feasible(fc: Any, x: np.ndarray, xlo: np.ndarray, xhi: np.ndarray, big
     bounds by bisection (``F_c`` is concave, so its superlevel set meets the segment in an
     interval)."""
     f = fc(x)
-    if f >= 1.0:
+    if f > 1.0:  # strictly inside (a barrier iterate): scale down onto F_c = 1 where allowed
+        y = x / f
+        if np.all(y >= xlo):
+            for _ in range(5):
+                if fc(y) >= 1.0:
+                    return y
+                y = np.minimum(y * (1 + 1e-15), xhi)
+        return x
+    if f == 1.0:
         return x
     s = (1.0 / f) * (1 + 4e-16) if f > 0 else np.inf
     if np.isfinite(s) and np.all(s * x <= xhi):
@@ -553,99 +574,125 @@ def _barrier(
     """Path-following barrier method for ``min w.x s.t. P(x) - T > 0, lo < x < hi``.
 
     In the variables ``z = T y`` the pencil is ``P = T W_P T`` with
-    ``W_P = diag(x_2..x_n) + x_1 t t^T / L_1^2`` (``t = T^-1 e_1``), so
-    ``P - T > 0  <=>  W(x) = W_P - T^-1 > 0``, where ``T^-1`` is the string's Green's function
-    ``G_ij = s_i (S - s_j) / S`` (``s`` the node positions, ``i <= j``): exact, positive
-    arithmetic, and ``W`` is far better conditioned than the assembled pentadiagonal ``P - T``
-    (``~n^2`` instead of ``~n^4``). Newton on ``t w.x - log det W(x) - sum log(x - lo) -
-    sum log(hi - x)``: gradient ``t w_i - b_i^T W^-1 b_i - ...``, Hessian
-    ``(b_i^T W^-1 b_j)^2 + ...`` with ``b_1 = t / L_1``, ``b_i = e_{i-1}``; damped steps
-    ``1 / (1 + lambda)`` (``lambda`` the Newton decrement; the barrier is self-concordant),
-    ``t`` multiplied by 20 per centring."""
-    from scipy.linalg import LinAlgError, cho_factor, cho_solve
+    ``W_P = diag(x_2..x_n) + x_1 u u^T`` (``u = T^-1 e_1 / L_1``), so
+    ``P - T > 0  <=>  W(x) = W_P - T^-1 > 0``, where ``T^-1`` is the string's Green's function:
+    exact, positive arithmetic, and ``W`` is far better conditioned than the assembled
+    pentadiagonal ``P - T`` (``~n^2`` instead of ``~n^4``). ``W`` is a diagonal plus rank-one
+    semiseparable matrix, factored in O(n) by the core, which makes the barrier value
+    and the feasibility test of a step O(n) and ``W^-1`` O(n^2). Newton on
+    ``t w.x - log det W(x) - sum log(x - lo) - sum log(hi - x)``: gradient
+    ``t w_i - b_i^T W^-1 b_i - ...``, Hessian ``(b_i^T W^-1 b_j)^2 + ...`` with ``b_1 = u``,
+    ``b_i = e_{i-1}`` (a dense Cholesky solve, the only O(n^3) step), a backtracking (Armijo)
+    line search inside the feasible set, and ``t`` multiplied by ``mu`` per centring (a
+    smaller ``mu`` where centring took many steps)."""
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve, eigh
 
     n = len(L)
-    m = n - 1
-    s_ = np.cumsum(L)[:-1]  # node positions 1..m
-    S = float(np.sum(L))
-    smin = np.minimum.outer(s_, s_)
-    smax = np.maximum.outer(s_, s_)
-    G = smin * (S - smax) / S
-    tvec = s_[0] * (S - s_) / S
-    b1 = tvec / L[0]
     fin_hi = np.isfinite(hi) & free
     has_lo = free
     nb = int(has_lo.sum() + fin_hi.sum())
+    nu = float(n - 1 + nb)  # barrier parameter: the duality gap on the central path is nu / t
     idx = np.flatnonzero(free)
+    hi_f = np.where(fin_hi, hi, 0.0)
 
-    def chol(x: np.ndarray) -> Any:
-        W = -G.copy()
-        W[np.diag_indices(m)] += x[1:]
-        W += x[0] * np.outer(b1, b1)
+    def barrier(x: np.ndarray) -> Tuple[float, Any]:
+        """``-log det W - sum log(x - lo) - sum log(hi - x)`` (without the cost term)."""
+        if np.any(x[has_lo] <= lo[has_lo]) or np.any(x[fin_hi] >= hi[fin_hi]):
+            return math.inf, None
+        ld = _core.barrier_logdet(L, x)
+        if ld is None:
+            return math.inf, None
+        val = -ld
+        val -= float(np.sum(np.log(x[has_lo] - lo[has_lo])))
+        val -= float(np.sum(np.log(hi[fin_hi] - x[fin_hi])))
+        return val, True
+
+    def newton_system(x: np.ndarray, fac: Any) -> Tuple[np.ndarray, Any]:
+        """Gradient of the barrier and a solver with its Hessian (free joints only)."""
+        r = _core.barrier_matrix(L, x)
+        if r is None:  # pragma: no cover - x passed barrier() just before
+            raise ArithmeticError("the barrier matrix is not positive definite at a feasible point")
+        M = r[1]
+        gb = -np.diag(M).copy()
+        gb[has_lo] -= 1.0 / (x[has_lo] - lo[has_lo])
+        gb[fin_hi] += 1.0 / (hi_f[fin_hi] - x[fin_hi])
+        Mf = M[np.ix_(idx, idx)] if len(idx) < n else M
+        H = np.multiply(Mf, Mf, out=Mf)
+        bd = np.zeros(n)
+        bd[has_lo] += 1.0 / (x[has_lo] - lo[has_lo]) ** 2
+        bd[fin_hi] += 1.0 / (hi_f[fin_hi] - x[fin_hi]) ** 2
+        H[np.diag_indices_from(H)] += bd[idx]
         try:
-            c = cho_factor(W, lower=False, check_finite=False)
+            with warnings.catch_warnings():  # near the optimum H is ill-conditioned by design
+                warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+                c = cho_factor(H, check_finite=False)
+            return gb, lambda r: cho_solve(c, r, check_finite=False)
         except (LinAlgError, ValueError):
-            return None
-        if not np.all(np.isfinite(c[0])) or np.any(np.diag(c[0]) <= 0):
-            return None
-        return c
+            ev, V = eigh(H, check_finite=False)
+            ev = np.maximum(ev, 1e-14 * max(float(ev[-1]), 1e-300))
+            return gb, lambda r: V @ ((V.T @ r) / ev)
 
     x = x0.copy()
-    U = chol(x)
-    if U is None:
+    bval, fac = barrier(x)
+    if fac is None:
         return x, 0
-    t = (m + nb) / max(float(np.dot(w, x)), 1e-300)
+    # the t that best centres the start: minimises the Newton decrement of t w + grad B
+    gb, sol = newton_system(x, fac)
+    hw = sol(w[idx])
+    t = -float(np.dot(hw, gb[idx])) / float(np.dot(hw, w[idx]))
+    if not (t > 0 and math.isfinite(t)):
+        t = nu / max(float(np.dot(w, x)), 1e-300)
     it = 0
-    eye = np.eye(m)
+    mu = _MU
     while it < max_iter:
-        for _ in range(80):
+        steps = stalled = 0
+        final = nu / t < tol * float(np.dot(w, x))
+        while it < max_iter:
             core_check()
             it += 1
-            Wi = cho_solve(U, eye, check_finite=False)
-            Wb = Wi @ b1
-            M = np.empty((n, n))
-            M[1:, 1:] = Wi
-            M[0, 1:] = M[1:, 0] = Wb
-            M[0, 0] = float(b1 @ Wb)
-            g = t * w - np.diag(M)
-            g[has_lo] -= 1.0 / (x[has_lo] - lo[has_lo])
-            g[fin_hi] += 1.0 / (hi[fin_hi] - x[fin_hi])
-            H = (M * M)[np.ix_(idx, idx)]
-            bd = np.zeros_like(x)
-            bd[has_lo] += 1.0 / (x[has_lo] - lo[has_lo]) ** 2
-            bd[fin_hi] += 1.0 / (hi[fin_hi] - x[fin_hi]) ** 2
-            H[np.diag_indices_from(H)] += bd[idx]
-            d = np.zeros_like(x)
-            try:
-                with warnings.catch_warnings():  # near the optimum H is ill-conditioned by design
-                    warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
-                    d[idx] = scipy.linalg.solve(H, -g[idx], assume_a="pos", check_finite=False)
-            except (LinAlgError, ValueError):
-                d[idx] = np.linalg.lstsq(H, -g[idx], rcond=None)[0]
-            dec = float(-np.dot(g[idx], d[idx]))
-            if not (dec > 1e-16):
+            steps += 1
+            if steps > 1:
+                gb, sol = newton_system(x, fac)
+            gi = t * w[idx] + gb[idx]
+            d = np.zeros(n)
+            d[idx] = -sol(gi)
+            dec = float(-np.dot(gi, d[idx]))
+            if not (dec > 0.0) or not math.isfinite(dec):
                 break
-            # damped Newton step 1 / (1 + lambda) (feasible and decreasing for a
-            # self-concordant barrier), halved only if rounding breaks feasibility
-            lam = math.sqrt(dec)
-            step = 1.0 if lam < 0.25 else 1.0 / (1.0 + lam)
-            xn, Un = x, None
-            while step > 1e-14:
-                xn = x + step * d
-                if np.all(xn[has_lo] > lo[has_lo]) and np.all(xn[fin_hi] < hi[fin_hi]):
-                    Un = chol(xn)
-                    if Un is not None:
-                        break
+            # backtracking line search inside the feasible set (the barrier is +inf
+            # outside); the cost change is formed directly, not as a difference of totals
+            wd = t * float(np.dot(w, d))
+            step = 1.0
+            fn = None
+            while step > 1e-12:
+                bn, fn = barrier(x + step * d)
+                if fn is not None and (bn - bval) + step * wd <= -0.25 * step * dec:
+                    break
+                fn = None
                 step *= 0.5
-            if Un is None:
+            if fn is None:
+                # rounding: take the damped step 1 / (1 + lambda) if it stays feasible
+                step = 1.0 / (1.0 + math.sqrt(dec))
+                bn, fn = barrier(x + step * d)
+                if fn is None:
+                    break
+            x, bval, fac = x + step * d, bn, fn
+            # approximate centring suffices on the way (Newton decrement lambda < 1/2); the
+            # last centring is carried to the accuracy of the arithmetic
+            if dec < (1e-6 if final else 0.25) or (final and step == 1.0 and dec < 1e-3):
                 break
-            x, U = xn, Un
-            if dec < 1e-12 or it >= max_iter:
+            stalled = stalled + 1 if step < 1.0 / 64 else 0
+            if stalled >= 4:  # rounding limits the centring: go on (or stop) with this point
                 break
-        if (m + nb) / t < tol * float(np.dot(w, x)) or it >= max_iter:
+        if final or it >= max_iter:
             break
-        t *= 20.0
+        t *= mu
+        gb, sol = newton_system(x, fac)
     return x, it
+
+
+#: Factor of the barrier parameter per centring (small: the centrings stay short).
+_MU = 4.0
 
 
 def core_check() -> None:

@@ -138,7 +138,49 @@ fn critical_force_gradients<'py>(
     ))
 }
 
+fn vec1(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+    let v: Vec<f64> = a
+        .extract()
+        .map_err(|_| invalid(format!("{name} must be a 1-D float array")))?;
+    Ok(v)
+}
+
+/// ``log det W(x)`` of the stiffness-allocation barrier, or ``None`` outside the feasible set
+/// (used by ``optimize_stiffness``; O(n)).
+#[pyfunction]
+fn barrier_logdet(lengths: &Bound<'_, PyAny>, x: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    let (l, x) = (vec1(lengths, "lengths")?, vec1(x, "x")?);
+    if l.len() < 2 || x.len() != l.len() {
+        return Err(invalid("lengths and x must have the same length >= 2"));
+    }
+    sensitivity::barrier_logdet(&l, &x).map_err(to_py)
+}
+
+/// ``(log det W, M)`` of the stiffness-allocation barrier at ``x`` (``M`` an ``(n, n)``
+/// array, see the core), or ``None`` outside the feasible set (used by ``optimize_stiffness``).
+#[pyfunction]
+fn barrier_matrix<'py>(
+    py: Python<'py>,
+    lengths: &Bound<'py, PyAny>,
+    x: &Bound<'py, PyAny>,
+) -> PyResult<Option<(f64, Bound<'py, PyArray2<f64>>)>> {
+    let (l, x) = (vec1(lengths, "lengths")?, vec1(x, "x")?);
+    if l.len() < 2 || x.len() != l.len() {
+        return Err(invalid("lengths and x must have the same length >= 2"));
+    }
+    let n = l.len();
+    let r = py
+        .detach(|| sensitivity::barrier_matrix(&l, &x))
+        .map_err(to_py)?;
+    match r {
+        None => Ok(None),
+        Some((ld, m)) => Ok(Some((ld, PyArray1::from_vec(py, m).reshape([n, n])?))),
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(barrier_logdet, m)?)?;
+    m.add_function(wrap_pyfunction!(barrier_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(critical_force_gradient, m)?)?;
     m.add_function(wrap_pyfunction!(critical_force_gradients, m)?)?;
     Ok(())

@@ -472,6 +472,114 @@ pub fn critical_force_gradients(
     }
 }
 
+/// Lower-triangle generator of the stiffness-allocation barrier's matrix
+/// `W(x) = diag(x_2..x_n) + x_1 u u^T - G` (`G_ij = s_j (S - s_i) / S` for `i >= j`, the string's
+/// Green's function over the node positions `s`, `u_i = (S - s_i) / S`): `W_ij = u_i v_j` for
+/// `i >= j` with `v = x_1 u - s`, plus `x_{j+1}` on the diagonal (a diagonal plus rank-one
+/// semiseparable matrix). Its Cholesky factor is `L_jj = l_j`, `L_ij = u_i h_j` (`i > j`),
+/// `l_j^2 = W_jj - u_j^2 sigma_j`, `h_j = (v_j - u_j sigma_j) / l_j`, `sigma_{j+1} = sigma_j + h_j^2`:
+/// the pivots of the dense factorisation, with the same rounding bounds (`sigma` is a sum of
+/// squares). Fills `l`, `h` and `u` (length `n - 1` each) and returns `log det W`, or `None`
+/// when `W` is not (numerically) positive definite.
+pub fn barrier_factor(
+    lengths: &[f64],
+    x: &[f64],
+    l: &mut [f64],
+    h: &mut [f64],
+    u: &mut [f64],
+) -> Option<f64> {
+    let n = lengths.len();
+    let m = n.checked_sub(1)?;
+    if x.len() != n || l.len() != m || h.len() != m || u.len() != m {
+        return None;
+    }
+    let total: f64 = lengths.iter().sum();
+    let (mut s, mut sig, mut logdet) = (0.0, 0.0, 0.0);
+    for j in 0..m {
+        s += lengths[j];
+        let uj = (total - s) / total;
+        let r = (x[0] * uj - s) - uj * sig;
+        let p = x[j + 1] + uj * r;
+        if !(p > 0.0 && p.is_finite()) {
+            return None;
+        }
+        let lj = p.sqrt();
+        let hj = r / lj;
+        l[j] = lj;
+        h[j] = hj;
+        u[j] = uj;
+        sig += hj * hj;
+        logdet += p.ln();
+    }
+    Some(logdet)
+}
+
+/// `log det W(x)` of [`barrier_factor`] (`None` outside the feasible set), O(n).
+pub fn barrier_logdet(lengths: &[f64], x: &[f64]) -> Result<Option<f64>> {
+    let m = lengths.len().saturating_sub(1);
+    let mut l = crate::alloc::try_filled("the barrier factor", m + 1, m, 0.0)?;
+    let mut h = crate::alloc::try_filled("the barrier factor", m + 1, m, 0.0)?;
+    let mut u = crate::alloc::try_filled("the barrier factor", m + 1, m, 0.0)?;
+    Ok(barrier_factor(lengths, x, &mut l, &mut h, &mut u))
+}
+
+/// The matrix `M` (row-major `n x n`) of the barrier's derivatives at a feasible `x`:
+/// `M = B^T W^-1 B` with `B = [u, I]`, so that the gradient of `-log det W` is `-diag M` and its
+/// Hessian is `M o M` (elementwise). `W^-1` from the factor of [`barrier_factor`] in O(n^2):
+/// `L Z = I` by forward substitution (`sum_{j<i} L_ij z_j = u_i sigma_i`, `sigma` accumulating
+/// `h_j z_j`), then `L^T X = Z` backwards (`tau` accumulating `u_i x_i`). Returns
+/// `(log det W, M)`, `None` outside the feasible set.
+pub fn barrier_matrix(lengths: &[f64], x: &[f64]) -> Result<Option<(f64, Vec<f64>)>> {
+    let n = lengths.len();
+    let m = n.saturating_sub(1);
+    let mut l = crate::alloc::try_filled("the barrier factor", n, m, 0.0)?;
+    let mut h = crate::alloc::try_filled("the barrier factor", n, m, 0.0)?;
+    let mut u = crate::alloc::try_filled("the barrier factor", n, m, 0.0)?;
+    let Some(logdet) = barrier_factor(lengths, x, &mut l, &mut h, &mut u) else {
+        return Ok(None);
+    };
+    // Z = L^-1 (row-major, lower triangle), then overwritten by X = L^-T Z = W^-1 from the bottom
+    let mut z = crate::alloc::try_zeros_2d("the barrier inverse", n, m, m)?;
+    let mut acc = crate::alloc::try_filled("the barrier inverse", n, m, 0.0)?;
+    for i in 0..m {
+        let row = &mut z[i * m..i * m + i + 1];
+        let (ui, li, hi) = (u[i], l[i], h[i]);
+        for (zj, &sj) in row.iter_mut().zip(&acc[..=i]) {
+            *zj = -ui * sj;
+        }
+        row[i] += 1.0;
+        for (zj, sj) in row.iter_mut().zip(acc[..=i].iter_mut()) {
+            *zj /= li;
+            *sj += hi * *zj;
+        }
+    }
+    acc.iter_mut().for_each(|v| *v = 0.0);
+    for j in (0..m).rev() {
+        let row = &mut z[j * m..(j + 1) * m];
+        let (uj, lj, hj) = (u[j], l[j], h[j]);
+        for (xv, tv) in row.iter_mut().zip(acc.iter_mut()) {
+            *xv = (*xv - hj * *tv) / lj;
+            *tv += uj * *xv;
+        }
+    }
+    let mut out = crate::alloc::try_zeros_2d("the barrier matrix", n, n, n)?;
+    let mut wu0 = 0.0;
+    // (X is symmetric up to rounding; it is used as computed, row by row)
+    for i in 0..m {
+        let mut wu = 0.0;
+        let dst = &mut out[(i + 1) * n + 1..(i + 2) * n];
+        for ((d, &v), &uj) in dst.iter_mut().zip(&z[i * m..(i + 1) * m]).zip(&u) {
+            *d = v;
+            wu += v * uj;
+        }
+        out[(i + 1) * n] = wu;
+        out[i + 1] = wu;
+        wu0 += wu * u[i];
+    }
+    out[0] = wu0;
+    Ok(Some((logdet, out)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -497,6 +605,58 @@ mod tests {
         let ld: f64 = l.iter().zip(&g.d_lengths).map(|(a, b)| a * b).sum();
         assert!((kd - g.force).abs() < 1e-12 * g.force);
         assert!((ld + g.force).abs() < 1e-12 * g.force);
+    }
+
+    #[test]
+    fn barrier_matrix_inverts_w() {
+        // W(x) assembled densely against the semiseparable factor and inverse
+        let l = [1.0, 0.5, 2.0, 1.5, 0.7];
+        let x = [9.0, 7.0, 8.0, 6.5, 5.0];
+        let (n, m) = (5, 4);
+        let total: f64 = l.iter().sum();
+        let s: Vec<f64> = (0..m).map(|j| l[..=j].iter().sum()).collect();
+        let u: Vec<f64> = s.iter().map(|&v| (total - v) / total).collect();
+        let w = |i: usize, j: usize| {
+            let (a, b) = (i.max(j), i.min(j));
+            let g = s[b] * (total - s[a]) / total;
+            x[0] * u[i] * u[j] - g + if i == j { x[i + 1] } else { 0.0 }
+        };
+        let (logdet, mm) = barrier_matrix(&l, &x).unwrap().unwrap();
+        // W * W^-1 = I
+        for i in 0..m {
+            for j in 0..m {
+                let v: f64 = (0..m).map(|k| w(i, k) * mm[(k + 1) * n + j + 1]).sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((v - want).abs() < 1e-12, "{i} {j} {v}");
+            }
+        }
+        // B^T W^-1 B: the joint-1 entries use u
+        let wu: Vec<f64> = (0..m).map(|j| mm[(j + 1) * n]).collect();
+        let m00: f64 = wu.iter().zip(&u).map(|(a, b)| a * b).sum();
+        assert!((mm[0] - m00).abs() < 1e-12);
+        // log det against a dense Cholesky
+        let mut a: Vec<f64> = (0..m * m).map(|k| w(k / m, k % m)).collect();
+        let mut ld = 0.0;
+        for j in 0..m {
+            let mut d = a[j * m + j];
+            for k in 0..j {
+                d -= a[j * m + k] * a[j * m + k];
+            }
+            let dj = d.sqrt();
+            ld += d.ln();
+            a[j * m + j] = dj;
+            for i in j + 1..m {
+                let mut v = a[i * m + j];
+                for k in 0..j {
+                    v -= a[i * m + k] * a[j * m + k];
+                }
+                a[i * m + j] = v / dj;
+            }
+        }
+        assert!((ld - logdet).abs() < 1e-12);
+        assert_eq!(barrier_logdet(&l, &x).unwrap(), Some(logdet));
+        // outside the feasible set
+        assert_eq!(barrier_logdet(&l, &[0.1; 5]).unwrap(), None);
     }
 
     #[test]
