@@ -246,3 +246,25 @@ def test_batch_bad_rows():
 def test_gradient_rejects_other_methods():
     with pytest.raises(cs.InvalidInputError, match="method"):
         cs.critical_force(cs.Chain.uniform(3), method="paper", gradient=True)
+
+
+@pytest.mark.filterwarnings("ignore::chainstiff.NonDifferentiableWarning")
+@pytest.mark.parametrize("n", [4, 6, 20, 40, 120])
+def test_batch_degenerate_flags_match_single_calls_and_the_spectrum(n):
+    # the flag is a Sturm count of the row's own pencil (never of the previous row's);
+    # rows with a double lowest load (a stiff tip segment's two loads) mixed in
+    rng = np.random.default_rng(n)
+    B = 400
+    L = 10.0 ** rng.uniform(-1, 1, (B, n))
+    K = 10.0 ** rng.uniform(-1, 1, (B, n))
+    Ld, Kd, _ = _double_load_chain()
+    if n == len(Ld):
+        L[::9], K[::9] = Ld, Kd
+    g = cs.critical_forces(L, K, gradient=True)
+    loads = cs.buckling_loads(L, K, count=2)
+    truth = loads[:, 1] <= loads[:, 0] * (1 + 1e-8)
+    assert np.array_equal(g.degenerate, truth)
+    for r in range(0, B, 37):
+        gs = cs.critical_force(cs.Chain(L[r], K[r]), gradient=True)
+        assert gs.degenerate == g.degenerate[r] and gs.force == g[0][r]
+        assert np.array_equal(gs.d_stiffness, g[2][r]) and np.array_equal(gs.d_lengths, g[1][r])

@@ -50,6 +50,8 @@ use rayon::prelude::*;
 
 use super::banded::Banded;
 use super::batch::{OnInvalid, RowError};
+use super::bidiagonal::Tgk;
+use super::lanes;
 use super::passive_count;
 use crate::cancel;
 use crate::chain::validate;
@@ -87,6 +89,8 @@ fn fail(n: usize, what: &str) -> Error {
 #[derive(Debug, Clone, Default)]
 pub struct Sensitivity {
     banded: Banded,
+    /// The Sturm sweep of the chain (the degeneracy count).
+    tgk: Tgk,
     /// The tridiagonal LU of `M = K' T - lambda I` (row interchanges recorded in `swap`).
     lo: Vec<f64>,
     u0: Vec<f64>,
@@ -113,7 +117,6 @@ impl Sensitivity {
         d_lengths: &mut [f64],
         d_stiffness: &mut [f64],
     ) -> Result<(f64, bool)> {
-        let n = lengths.len();
         d_lengths.iter_mut().for_each(|v| *v = 0.0);
         d_stiffness.iter_mut().for_each(|v| *v = 0.0);
         let passive = passive_count(stiffness);
@@ -124,7 +127,28 @@ impl Sensitivity {
             return Ok((0.0, passive > 2));
         }
         let load = self.banded.critical_force(lengths, stiffness)?;
-        let degenerate = n > 2 && self.banded.count_below(load * (1.0 + DOUBLE_TOL))? >= 2;
+        self.gradient_at(lengths, stiffness, load, d_lengths, d_stiffness)
+    }
+
+    /// [`Sensitivity::gradient_into`] for a chain that is not a mechanism, given its
+    /// certified critical force `load > 0` (as the banded solver or the batch kernel gives it).
+    fn gradient_at(
+        &mut self,
+        lengths: &[f64],
+        stiffness: &[f64],
+        load: f64,
+        d_lengths: &mut [f64],
+        d_stiffness: &mut [f64],
+    ) -> Result<(f64, bool)> {
+        let n = lengths.len();
+        let degenerate = n > 2 && {
+            self.tgk.setup(lengths, stiffness);
+            let c = self
+                .tgk
+                .count(load * (1.0 + DOUBLE_TOL))
+                .ok_or_else(|| fail(n, "overflow in the Sturm sweep"))?;
+            c >= 2
+        };
         if !self.shape(lengths, stiffness, load) {
             return Err(fail(n, "the mode shape vanished"));
         }
@@ -433,36 +457,58 @@ pub fn critical_force_gradients(
         .zip(out.d_stiffness.par_chunks_mut(ROWS_PER_TASK * n))
         .zip(out.degenerate.par_chunks_mut(ROWS_PER_TASK))
         .enumerate()
-        .for_each_init(Sensitivity::new, |ws, (c, (((f, dl), dk), dg))| {
-            if let Some(t) = &token {
-                if t.is_cancelled() {
-                    record(c * ROWS_PER_TASK, Error::Interrupted);
-                    return;
-                }
-            }
-            for r in 0..f.len() {
-                let row = c * ROWS_PER_TASK + r;
-                let l = &lengths[row * n..(row + 1) * n];
-                let k = &stiffness[row * n..(row + 1) * n];
-                let (gl, gk) = (&mut dl[r * n..(r + 1) * n], &mut dk[r * n..(r + 1) * n]);
-                match validate(l, k).and_then(|_| ws.gradient_into(l, k, gl, gk)) {
-                    Ok((v, d)) => {
-                        f[r] = v;
-                        dg[r] = d;
+        .for_each_init(
+            || (Sensitivity::new(), Vec::new()),
+            |(ws, pending), (c, (((f, dl), dk), dg))| {
+                if let Some(t) = &token {
+                    if t.is_cancelled() {
+                        record(c * ROWS_PER_TASK, Error::Interrupted);
+                        return;
                     }
-                    Err(e) => {
-                        f[r] = f64::NAN;
-                        gl.iter_mut().for_each(|v| *v = f64::NAN);
-                        gk.iter_mut().for_each(|v| *v = f64::NAN);
-                        dg[r] = false;
-                        let invalid_input = matches!(e, Error::InvalidInput { .. });
-                        if on_invalid == OnInvalid::Raise || !invalid_input {
-                            record(row, e);
+                }
+                let first = c * ROWS_PER_TASK;
+                // short chains: the forces eight at a time by the batch kernel (bit for bit
+                // the single-chain numbers), then each row's mode and derivatives at its load;
+                // the rows it does not certify (and bad rows, for their error) as below
+                pending.clear();
+                pending.resize(f.len(), !lanes::supports(n));
+                if lanes::supports(n) {
+                    let rows = first * n..(first + f.len()) * n;
+                    let (l, k) = (&lengths[rows.clone()], &stiffness[rows]);
+                    lanes::critical_forces(l, k, n, f, &mut |r, slot| {
+                        *slot = f64::NAN;
+                        pending[r] = true;
+                    });
+                }
+                for r in 0..f.len() {
+                    let row = first + r;
+                    let l = &lengths[row * n..(row + 1) * n];
+                    let k = &stiffness[row * n..(row + 1) * n];
+                    let (gl, gk) = (&mut dl[r * n..(r + 1) * n], &mut dk[r * n..(r + 1) * n]);
+                    let res = if !pending[r] && f[r] > 0.0 {
+                        ws.gradient_at(l, k, f[r], gl, gk)
+                    } else {
+                        validate(l, k).and_then(|_| ws.gradient_into(l, k, gl, gk))
+                    };
+                    match res {
+                        Ok((v, d)) => {
+                            f[r] = v;
+                            dg[r] = d;
+                        }
+                        Err(e) => {
+                            f[r] = f64::NAN;
+                            gl.iter_mut().for_each(|v| *v = f64::NAN);
+                            gk.iter_mut().for_each(|v| *v = f64::NAN);
+                            dg[r] = false;
+                            let invalid_input = matches!(e, Error::InvalidInput { .. });
+                            if on_invalid == OnInvalid::Raise || !invalid_input {
+                                record(row, e);
+                            }
                         }
                     }
                 }
-            }
-        });
+            },
+        );
     match first_err.into_inner() {
         Ok(Some((row, error))) => Err(RowError {
             row: (error != Error::Interrupted).then_some(first_row + row),
