@@ -73,10 +73,10 @@ def _frozen(a: object, dtype: type = float) -> np.ndarray:
     if (
         type(a) is np.ndarray
         and a.dtype == dtype
-        and a.flags.owndata
         and not a.flags.writeable
+        and (a.flags.owndata or type(a.base).__name__ == "PySliceContainer")
     ):
-        return a  # already a read-only array of its own (fresh from the core)
+        return a  # already read-only, and no other array shares its memory (fresh from the core)
     arr: np.ndarray = np.array(a, dtype=dtype, copy=True)
     arr.setflags(write=False)
     return arr

@@ -87,28 +87,34 @@ pub fn mode_descriptors(lengths: &[f64], q: &[f64]) -> (usize, String) {
     for &qj in &q[lengths.len().min(q.len())..] {
         qmax = qmax.max(qj.abs());
     }
-    let mut signs = String::with_capacity(q.len());
-    let (mut theta, mut y) = (0.0f64, 0.0f64);
-    let (mut changes, mut last) = (0usize, 0.0f64);
-    for (j, &qj) in q.iter().enumerate() {
-        signs.push(if qmax == 0.0 || qj.abs() <= ZERO_REL * qmax {
-            '0'
-        } else if qj > 0.0 {
-            '+'
-        } else {
-            '-'
-        });
-        if j < inner {
-            theta += qj;
-            y += lengths[j] * theta;
-            if !(dmax == 0.0 || y.abs() <= ZERO_REL * dmax) {
-                if last != 0.0 && y.signum() != last {
-                    changes += 1;
-                }
-                last = y.signum();
+    // branch-free: the sign classes of high modes are irregular, and a mispredicted branch
+    // per entry would cost more than the arithmetic
+    let qthr = ZERO_REL * qmax;
+    let signs: Vec<u8> = q
+        .iter()
+        .map(|&qj| {
+            let nonzero = !((qmax == 0.0) | (qj.abs() <= qthr));
+            let sign = if qj < 0.0 { b'-' } else { b'+' };
+            if nonzero {
+                sign
+            } else {
+                b'0'
             }
-        }
+        })
+        .collect();
+    let dthr = ZERO_REL * dmax;
+    let (mut theta, mut y) = (0.0f64, 0.0f64);
+    let (mut changes, mut last) = (0usize, 0i8);
+    for (&l, &qj) in lengths.iter().zip(q).take(inner) {
+        theta += qj;
+        y += l * theta;
+        let counted = !((dmax == 0.0) | (y.abs() <= dthr));
+        let sg = (y > 0.0) as i8 - (y < 0.0) as i8;
+        changes += (counted & (last != 0) & (sg != last)) as usize;
+        last = if counted { sg } else { last };
     }
+    // ASCII by construction
+    let signs = String::from_utf8(signs).unwrap_or_default();
     (1 + changes, signs)
 }
 

@@ -29,16 +29,17 @@ fn method_of(s: &str) -> PyResult<Method> {
     s.parse::<Method>().map_err(to_py)
 }
 
-fn mode_dict<'py>(py: Python<'py>, m: &Mode) -> PyResult<Bound<'py, PyDict>> {
+/// The mode as a dict; its angles become a NumPy array without a copy.
+fn mode_dict<'py>(py: Python<'py>, m: Mode) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("load", m.load)?;
-    d.set_item("angles", PyArray1::from_slice(py, &m.angles))?;
     d.set_item("transverse_reaction", m.transverse_reaction)?;
     d.set_item("energy_factor", m.energy_factor)?;
     d.set_item("half_waves", m.half_waves)?;
-    d.set_item("signs", &m.signs)?;
+    d.set_item("signs", m.signs)?;
     d.set_item("label", m.label)?;
     d.set_item("stable", m.stable)?;
+    d.set_item("angles", PyArray1::from_vec(py, m.angles))?;
     Ok(d)
 }
 
@@ -114,7 +115,7 @@ fn buckling_modes<'py>(
     let out = PyDict::new(py);
     out.set_item("critical_force", a.critical_force)?;
     let modes = PyList::empty(py);
-    for md in &a.modes {
+    for md in a.modes {
         modes.append(mode_dict(py, md)?)?;
     }
     out.set_item("modes", modes)?;
