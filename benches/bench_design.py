@@ -8,6 +8,7 @@ usage: python benches/bench_design.py [rows] [n values, comma-separated]
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import warnings
@@ -44,7 +45,7 @@ def gradients(rows: int) -> None:
                 cs.critical_forces(L if M is K else P, P if M is K else K)
 
     tfd = best_of(fd, reps=1) + tf
-    print(f"\n{rows} four-link designs")
+    print(f"\n{rows} four-link designs (load average {os.getloadavg()[0]:.2f})")
     print(f"{'':28} {'time (s)':>9} {'x forces':>9}")
     print(f"{'forces alone':28} {tf:9.3f} {1.0:9.2f}")
     print(f"{'forces + exact gradient':28} {tg:9.3f} {tg / tf:9.2f}")
@@ -54,7 +55,8 @@ def gradients(rows: int) -> None:
 def optimisation(ns) -> None:
     from scipy.optimize import minimize
 
-    print(f"\n{'n':>5} {'time (s)':>9} {'Newton':>7} {'gap':>9} {'cost':>14} {'active':>6} "
+    print(f"\noptimize_stiffness, equal links, target 1 (load average {os.getloadavg()[0]:.2f})")
+    print(f"{'n':>5} {'time (s)':>9} {'Newton':>7} {'gap':>9} {'cost':>14} {'active':>6} "
           f"{'SLSQP time':>10} {'SLSQP cost':>14} {'calls':>6}")
     for n in ns:
         L = np.ones(n)

@@ -153,3 +153,39 @@ def test_cli_optimize_and_gradient(tmp_path, capsys):
     g = json.loads(capsys.readouterr().out)
     assert g["d_stiffness"][1] == pytest.approx(2.5, rel=1e-14)  # F = k2 (1/L1 + 1/L2)
     assert g["d_lengths"] == pytest.approx([-0.75, -12.0], rel=1e-14)
+
+
+def test_uniform_profile_hinge_and_parabola():
+    # equal links: a passive joint at ~30% of the length, the tip segment a discrete parabola
+    # k = j (m + 1 - j) / 2 (F = L = 1), the base segment on the same parabola plus a small
+    # linear term; 18% below uniform stiffness
+    n = 100
+    d = cs.optimize_stiffness(np.ones(n), 1.0)
+    check_design(d, np.ones(n), 1.0)
+    k = d.stiffness
+    h = int(np.argmin(k[1:])) + 1
+    assert h == 29 and k[h] < 1e-6 * k.max()
+    tip = k[h + 1:]
+    j = np.arange(1, len(tip) + 1)
+    assert np.allclose(tip, j * (len(tip) + 1 - j) / 2, rtol=1e-7)
+    base = k[:h][::-1]  # from the hinge towards the base
+    jb = np.arange(1, h + 1)
+    tilt = base - jb * (len(tip) + 1 - jb) / 2
+    assert np.allclose(np.diff(tilt), tilt[0], rtol=1e-6) and 0 < tilt[0] < 1
+    uniform = n / cs.critical_force(cs.Chain.uniform(n))
+    assert 1 - d.cost / uniform == pytest.approx(0.1797, abs=1e-3)
+    assert [m.label for m in d.active_modes] == ["U", "ZU"]
+
+
+def test_longer_chain_with_weights_and_bounds_certified():
+    rng = np.random.default_rng(7)
+    n = 150
+    L = 10.0 ** rng.uniform(-0.3, 0.3, n)
+    w = 10.0 ** rng.uniform(-0.5, 0.5, n)
+    free = cs.optimize_stiffness(L, 2.0, weights=w)
+    check_design(free, L, 2.0, w)
+    hi = np.full(n, 0.9 * free.stiffness.max())
+    lo = np.full(n, 0.02 * free.stiffness.max())
+    d = cs.optimize_stiffness(L, 2.0, weights=w, bounds=(lo, hi))
+    check_design(d, L, 2.0, w, lo=lo, hi=hi)
+    assert d.cost >= free.cost * (1 - 1e-9)

@@ -3,6 +3,8 @@
 - ``cli.md``: the ``--help`` of ``chainstiff`` and of each subcommand, from the argparse parser.
 - ``gallery.md``: the demo's figures, produced by ``chainstiff.demo`` during the build.
 - ``performance.md``, ``accuracy.md``: timings and errors measured during the build.
+- ``guide.md``: the optimal stiffness profiles and their coalesced modes (``optimize_stiffness``
+  and ``chainstiff.plot.optimal_design`` for equal links, n = 10 and 100).
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from mkdocs.structure.files import File
 
 _GALLERY_DIR = Path(tempfile.mkdtemp(prefix="chainstiff-gallery-"))
 _FIGURES: list = []
+_DESIGN_DIR = Path(tempfile.mkdtemp(prefix="chainstiff-design-"))
+_DESIGN_FIGURES = ("optimal-design-10.png", "optimal-design-100.png")
 _GENERATED: dict = {}
 
 
@@ -55,9 +59,29 @@ def on_files(files, config):
         f.abs_src_path = str(png)
         files.append(f)
         _FIGURES.append(png.name)
+    _design_figures(files, config)
     _GENERATED["performance"] = _performance_markdown(files, config)
     _GENERATED["accuracy"] = _accuracy_markdown()
     return files
+
+
+def _design_figures(files, config) -> None:
+    import chainstiff as cs
+    import matplotlib.pyplot as plt
+    from chainstiff import plot
+
+    for name in _DESIGN_FIGURES:
+        n = int(name[len("optimal-design-") : -4])
+        fig, _ = plot.optimal_design(cs.optimize_stiffness([1.0] * n, target_force=1.0))
+        fig.savefig(_DESIGN_DIR / name, dpi=100)
+        plt.close(fig)
+        f = File(f"design/{name}", str(_DESIGN_DIR), config["site_dir"], config["use_directory_urls"])
+        f.abs_src_path = str(_DESIGN_DIR / name)
+        files.append(f)
+    _GENERATED["optimal-design-figures"] = "\n".join(
+        f"![optimal stiffness and coalesced modes, {name[15:-4]} equal links](design/{name})\n"
+        for name in _DESIGN_FIGURES
+    )
 
 
 def on_page_markdown(markdown, page, config, files):
