@@ -8,6 +8,7 @@ tridiagonal (``eigh_tridiagonal``); for an elastic base, the dense ``L^-1 P L^-T
 python benches/bench_modes.py``.
 """
 
+import os
 import time
 
 import chainstiff as cs
@@ -41,15 +42,16 @@ def dense_elastic(n):
 
 
 def main():
-    print("all buckling modes: chainstiff vs SciPy (same loads, same run)")
-    print(f"{'case':<34} {'chainstiff s':>12} {'scipy s':>9} {'max rel dload':>14}")
+    print(f"load average before: {os.getloadavg()}   cores: {os.cpu_count()}")
+    print("all buckling modes: chainstiff vs SciPy (same loads, same run; best of repeats)")
+    print(f"{'case':<34} {'chainstiff s':>12} {'target s':>9} {'scipy s':>9} {'max rel dload':>14} {'load':>5}")
     rows = [
-        ("uniform n=1000 elastic, all", 1000, None, False, 3),
-        ("uniform n=1000 passive, all", 1000, None, True, 3),
-        ("uniform n=10^4 passive, all", 10_000, None, True, 1),
-        ("uniform n=10^6 passive, lowest 10", 1_000_000, 10, True, 1),
+        ("uniform n=1000 elastic, all", 1000, None, False, 7, 0.030),
+        ("uniform n=1000 passive, all", 1000, None, True, 7, 0.030),
+        ("uniform n=10^4 passive, all", 10_000, None, True, 2, 3.0),
+        ("uniform n=10^6 passive, lowest 10", 1_000_000, 10, True, 2, 2.0),
     ]
-    for name, n, count, passive, rep in rows:
+    for name, n, count, passive, rep, target in rows:
         c = cs.Chain.uniform(n, passive_base=passive)
         t_cs, a = best(lambda: cs.buckling_modes(c, count=count), rep)
         got = np.array([m.load for m in a.modes])
@@ -66,7 +68,9 @@ def main():
             t_sp, (w, _) = best(lambda: eigh(S), rep)
         w = np.sort(w)[: len(got)]
         err = np.max(np.abs(got - w) / got)
-        print(f"{name:<34} {t_cs:12.3f} {t_sp:9.3f} {err:14.1e}")
+        print(f"{name:<34} {t_cs:12.3f} {target:9.3f} {t_sp:9.3f} {err:14.1e} {os.getloadavg()[0]:5.2f}")
+    print("(SciPy's loads are accurate to eps * largest load only: the last column is SciPy's error"
+          " on the smallest loads; ours are certified to ~1e-15 relative, see tests/test_allmodes.py)")
 
 
 if __name__ == "__main__":
