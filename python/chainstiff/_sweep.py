@@ -615,6 +615,16 @@ def _binary(stream: Any) -> Any:
     return buf if buf is not None else _TextSink(stream)
 
 
+def _has_special(chunk: Any) -> bool:
+    """Whether any value of a string array holds a byte that CSV must quote (a delimiter, a
+    quote or a line break): one scan of its data buffer."""
+    bufs = chunk.buffers()
+    if len(bufs) < 3 or bufs[2] is None:
+        return False
+    data = memoryview(bufs[2]).tobytes()
+    return any(ch in data for ch in (b",", b'"', b"\r", b"\n"))
+
+
 class _CsvOut:
     """CSV rows quoted only where a value needs it (RFC 4180: a delimiter, a quote or a line
     break), with pyarrow's writer: its ``"needed"`` style quotes every text value and its
@@ -645,7 +655,10 @@ class _CsvOut:
 
         need = None
         for c in self.text:
-            m = pc.fill_null(pc.match_substring_regex(table.column(c), '[,"\r\n]'), False)
+            col = table.column(c)
+            if not any(_has_special(chunk) for chunk in col.chunks):
+                continue  # no row of this column needs quotes (a byte scan, no regex)
+            m = pc.fill_null(pc.match_substring_regex(col, '[,"\r\n]'), False)
             need = m if need is None else pc.or_(need, m)
         rows = np.zeros(table.num_rows, dtype=bool) if need is None \
             else np.asarray(need.to_numpy(zero_copy_only=False), dtype=bool)

@@ -20,6 +20,7 @@ use rayon::prelude::*;
 
 use super::banded::{self, Banded};
 use super::batch::{OnInvalid, RowError};
+use super::lanes;
 use super::pencil::{energy_factor, joint_angles, transverse_reaction};
 use super::spectrum;
 use super::{buckling_modes, Method, Mode};
@@ -342,6 +343,8 @@ impl FirstShape {
 struct Workspace {
     loads: Banded,
     first: FirstShape,
+    /// Rows of the current task that the batch kernel left to the row solver.
+    pending: Vec<bool>,
 }
 
 /// The first mode of a row, written by [`write_first`].
@@ -350,6 +353,20 @@ enum First {
     /// In the workspace's [`FirstShape`].
     Fast,
     General(Mode),
+}
+
+/// The first mode of a validated row from its certified critical force `load`. The first
+/// mode of `analysis(.., count)` is computed from the first load before any later one, and
+/// that load does not depend on `count`.
+fn first_at(ws: &mut Workspace, l: &[f64], k: &[f64], load: f64) -> Result<First> {
+    if ws.first.compute(l, k, load) {
+        return Ok(First::Fast);
+    }
+    let a = banded::analysis(l, k, 1)?;
+    Ok(a.modes
+        .into_iter()
+        .next()
+        .map_or(First::None, First::General))
 }
 
 /// One row: `count` loads into `loads` and, when `want_mode`, the first mode.
@@ -387,16 +404,7 @@ fn solve_row(
             if !want_mode {
                 return Ok(First::None);
             }
-            // The first mode of `analysis(.., count)` is computed from the first load before
-            // any later one, and that load does not depend on `count`.
-            if ws.first.compute(l, k, loads[0]) {
-                return Ok(First::Fast);
-            }
-            let a = banded::analysis(l, k, 1)?;
-            Ok(a.modes
-                .into_iter()
-                .next()
-                .map_or(First::None, First::General))
+            first_at(ws, l, k, loads[0])
         }
         m => {
             let chain = Chain::new(l.to_vec(), k.to_vec(), None)?;
@@ -539,12 +547,40 @@ pub fn buckling_loads(
                 crate::cancel::check()?;
                 let mut errs = Vec::new();
                 let r = t.loads.len() / count;
+                // the critical forces of short chains eight at a time by the batch kernel
+                // (bit for bit the single-chain numbers); the rows it does not certify (and
+                // bad rows, for their error) by the row solver below
+                let lanes_rows =
+                    count == 1 && resolve(method) == Method::Banded && lanes::supports(n);
+                ws.pending.clear();
+                ws.pending.resize(r, !lanes_rows);
+                if lanes_rows {
+                    let rows = t.start * n..(t.start + r) * n;
+                    let pending = &mut ws.pending;
+                    lanes::critical_forces(
+                        &lengths[rows.clone()],
+                        &stiffness[rows],
+                        n,
+                        t.loads,
+                        &mut |i, slot| {
+                            *slot = f64::NAN;
+                            pending[i] = true;
+                        },
+                    );
+                }
                 for i in 0..r {
                     let row = t.start + i;
                     let l = &lengths[row * n..(row + 1) * n];
                     let k = &stiffness[row * n..(row + 1) * n];
                     let out = &mut t.loads[i * count..(i + 1) * count];
-                    match solve_row(ws, method, l, k, out, t.first.is_some()) {
+                    let solved = if ws.pending[i] {
+                        solve_row(ws, method, l, k, out, t.first.is_some())
+                    } else if t.first.is_some() {
+                        first_at(ws, l, k, out[0])
+                    } else {
+                        Ok(First::None)
+                    };
+                    match solved {
                         Ok(first) => {
                             if let Some(f) = t.first.as_mut() {
                                 write_first(f, i, n, &ws.first, first);
