@@ -292,15 +292,17 @@ def critical_forces(
 
 
 #: Label of a first mode by its code in the core's batched loads.
-_LABELS = np.array(["U", "Z", "ZU"] + [""] * 253, dtype=object)
+_LABELS = np.array(["U", "Z", "ZU"] + [""] * 253, dtype="<U2")
 
 
 def _first_modes(code, signs):
     """Label strings and sign patterns (``"+---"``; ``""`` for a row without a result) from
-    the core's codes and ``(B, n)`` ASCII bytes."""
-    labels = _LABELS[code].astype(str)
+    the core's codes and ``(B, n)`` ASCII bytes (NUL for a row without a result)."""
+    labels = _LABELS[code]
     n = signs.shape[1]
-    patterns = np.ascontiguousarray(signs).view(f"S{n}").ravel().astype(str)
+    # ASCII bytes widened to UCS-4 code points are NumPy's fixed-width str (trailing NULs,
+    # a row without a result, read as the empty string)
+    patterns = np.ascontiguousarray(signs, dtype=np.uint8).astype("<u4").view(f"<U{n}").ravel()
     return labels, patterns
 
 

@@ -198,9 +198,10 @@ fn normalise(x: &mut [f64]) -> bool {
 /// Reusable workspace for the first mode of a chain from its certified lowest load `P > 0`,
 /// allocation-free once sized. The banded solver's first shape step for step: node
 /// displacements `y` from the tridiagonal form `(K' T - P I + kappa t e_1^T) y = 0`
-/// (`K' = diag(k_2..k_n)`, `t = T^-1 e_1`, `kappa = k_1 / L_1^2`) by three steps of inverse
-/// iteration (tridiagonal LU with pivoting, Sherman-Morrison for the rank-one term) from the
-/// same deterministic start vector, then `q = Dq y`, `(q, fy)` scaled to unit norm with the
+/// (`K' = diag(k_2..k_n)`, `t = T^-1 e_1`, `kappa = k_1 / L_1^2`): with a passive base by
+/// three steps of inverse iteration (tridiagonal LU with pivoting) from the same
+/// deterministic start vector, with an elastic base as `y = (K' T - P I)^-1 t` (the null
+/// vector, see [`FirstShape::compute`]); then `q = Dq y`, `(q, fy)` scaled to unit norm with the
 /// first non-zero angle positive, and the Rayleigh-quotient check (eq. 39 within `1e-6` of
 /// `P`). A row that fails any step (a zero load, a breakdown, the check) takes the general
 /// path, [`banded::analysis`], which then does exactly what a single call does.
@@ -222,6 +223,32 @@ struct FirstShape {
 }
 
 impl FirstShape {
+    /// Three steps of inverse iteration with the factored `M = K' T - P I` (passive base)
+    /// from the banded solver's start vector for mode 0, into `x` (max-norm 1, or not finite).
+    fn inverse_iteration(&mut self, lengths: &[f64]) {
+        let m = lengths.len() - 1;
+        // a half-sine-like bump plus a small deterministic perturbation
+        let total: f64 = lengths.iter().sum();
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut s = 0.0;
+        self.x.clear();
+        for &len in &lengths[..m] {
+            s += len;
+            let bump = s * (total - s) / (total * total);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let r = ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
+            self.x.push(bump + 1e-3 * r);
+        }
+        for _ in 0..3 {
+            if !normalise(&mut self.x) {
+                return;
+            }
+            self.m_lu.solve(&mut self.x);
+        }
+    }
+
     /// The first mode at `load` into `q`, `signs`, `half_waves`, `label`; false when the
     /// general path must compute it.
     fn compute(&mut self, lengths: &[f64], stiffness: &[f64], load: f64) -> bool {
@@ -260,33 +287,18 @@ impl FirstShape {
             self.t_lu.solve(&mut self.w);
             self.m_lu.solve(&mut self.w);
         }
-        // start vector of the lowest mode: a half-sine-like bump plus a small deterministic
-        // perturbation (the banded solver's, for mode 0)
-        let total: f64 = lengths.iter().sum();
-        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
-        let mut s = 0.0;
-        self.x.clear();
-        for &len in &lengths[..m] {
-            s += len;
-            let bump = s * (total - s) / (total * total);
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let r = ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
-            self.x.push(bump + 1e-3 * r);
-        }
-        if !normalise(&mut self.x) {
-            return false;
-        }
-        for _ in 0..3 {
-            self.m_lu.solve(&mut self.x);
-            if kappa > 0.0 {
-                let c = kappa * self.x[0] / (1.0 + kappa * self.w[0]);
-                self.x
-                    .iter_mut()
-                    .zip(&self.w)
-                    .for_each(|(x, wi)| *x -= c * wi);
+        if kappa > 0.0 {
+            // At an eigenvalue of `M + kappa t e_1^T` (`M = K' T - P I`) its null vector is
+            // `w = M^-1 t`: `(M + kappa t e_1^T) w = t (1 + kappa w_1)`, and the determinant
+            // lemma makes `1 + kappa w_1` vanish there. (Inverse iteration with the
+            // Sherman-Morrison correction divides by that vanishing number.)
+            self.x.clear();
+            self.x.extend_from_slice(&self.w);
+            if !normalise(&mut self.x) {
+                return false;
             }
+        } else {
+            self.inverse_iteration(lengths);
             if !normalise(&mut self.x) {
                 return false;
             }
