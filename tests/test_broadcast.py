@@ -144,3 +144,31 @@ def test_curves_batch_options_equal_single_calls():
     plain = cs.force_deflection_curves(L[:2], k[:2], q0[:2], dx[0])
     opt = cs.force_deflection_curves(L[:2], k[:2], q0[:2], dx[0], threads=2, progress=True)
     np.testing.assert_array_equal(plain.energy, opt.energy)
+
+
+@pytest.mark.parametrize("n", [3, 4, 9])
+def test_elastic_base_first_modes_equal_single_calls(n, tmp_path):
+    # random elastic-base rows, count=1: the batch kernel's loads, each first mode from the
+    # null vector of its tridiagonal form (where inverse iteration divides by a vanishing
+    # Sherman-Morrison denominator); labels, signs and angles as a single call gives them
+    rng = np.random.default_rng(n)
+    L = rng.uniform(0.5, 2.0, (400, n))
+    K = rng.uniform(0.1, 10.0, (400, n))
+    P, lab, sg = cs.buckling_loads(L, K, labels=True)
+    src = tmp_path / "d.csv"
+    cols = [f"L{j + 1}" for j in range(n)] + [f"k{j + 1}" for j in range(n)]
+    src.write_text(",".join(cols) + "\n" + "\n".join(",".join(repr(float(v)) for v in np.r_[L[b], K[b]])
+                                                    for b in range(len(L))) + "\n")
+    out = tmp_path / "o.csv"
+    from chainstiff.cli import main
+
+    assert main(["sweep", str(src), "--out", str(out), "--angles", "--no-progress"]) in (0, None)
+    import csv
+
+    rows = list(csv.DictReader(out.open()))
+    for b in range(len(L)):
+        a = cs.buckling_modes(cs.Chain(L[b], K[b]), count=1).modes[0]
+        assert P[b, 0] == a.load
+        assert lab[b] == a.label and sg[b] == a.signs, b
+        q = np.array([float(rows[b][f"q{j + 1}"]) for j in range(n)])
+        np.testing.assert_allclose(q, a.angles, rtol=0, atol=1e-9)
