@@ -181,6 +181,51 @@ def design_columns(names: List[str], lengths_cols: Optional[List[str]],
 _CORE_INDEX = __import__("re").compile(r"\b(lengths|stiffness)\[(\d+)\]")
 
 
+# pyarrow imports pandas (0.3-0.5 s, a third of a 10^6-row sweep) the first time `pa.array`,
+# `to_numpy` or a scalar fill meets data, to check for pandas objects; the sweep therefore
+# moves its arrays between NumPy and Arrow through their buffers.
+
+def _arrow(values: np.ndarray, typ: Any, mask: Optional[np.ndarray] = None) -> Any:
+    """A pyarrow array of the 1-D NumPy ``values`` (of ``typ``'s width), null where ``mask``."""
+    import pyarrow as pa
+
+    v = np.ascontiguousarray(values, dtype=typ.to_pandas_dtype())
+    validity, nulls = None, 0
+    if mask is not None:
+        nulls = int(np.count_nonzero(mask))
+        if nulls:
+            validity = pa.py_buffer(np.packbits(~np.asarray(mask, dtype=bool), bitorder="little"))
+    return pa.Array.from_buffers(typ, len(v), [validity, pa.py_buffer(v)], null_count=nulls)
+
+
+def _strings(values: List[str]) -> Any:
+    """A pyarrow string array of a few Python strings."""
+    import pyarrow as pa
+
+    data = [v.encode("utf-8") for v in values]
+    ends = np.zeros(len(data) + 1, dtype=np.int64)
+    np.cumsum([len(d) for d in data], out=ends[1:])
+    arr = pa.LargeStringArray.from_buffers(len(data), pa.py_buffer(ends), pa.py_buffer(b"".join(data)))
+    return arr.cast(pa.string())
+
+
+def _valid(arr: Any) -> np.ndarray:
+    """The validity of a pyarrow array as a bool array (all true without nulls)."""
+    n = len(arr)
+    if arr.null_count == 0:
+        return np.ones(n, dtype=bool)
+    bits = np.frombuffer(arr.buffers()[0], dtype=np.uint8)
+    return np.unpackbits(bits, bitorder="little", count=arr.offset + n)[arr.offset:].astype(bool)
+
+
+def _float64s(arr: Any) -> np.ndarray:
+    """A float64 pyarrow array as a NumPy array, NaN where null."""
+    out = np.frombuffer(arr.buffers()[1], dtype=np.float64, count=len(arr), offset=8 * arr.offset).copy()
+    if arr.null_count:
+        out[~_valid(arr)] = np.nan
+    return out
+
+
 def _floats_of(col: Any, name: str, errors: dict) -> Any:
     """``(values, empty)``: a pyarrow column as float64 (NaN where empty) and the mask of its
     empty (null) cells. A cell that is not a number is an error of its row
@@ -191,14 +236,13 @@ def _floats_of(col: Any, name: str, errors: dict) -> Any:
 
     if isinstance(col, pa.ChunkedArray):
         col = col.combine_chunks() if col.num_chunks != 1 else col.chunk(0)
-    empty = np.asarray(col.is_null().to_numpy(zero_copy_only=False), dtype=bool) if col.null_count \
-        else np.zeros(len(col), dtype=bool)
+    empty = ~_valid(col)
     if pa.types.is_floating(col.type) or pa.types.is_integer(col.type) or pa.types.is_decimal(col.type):
         if col.type != pa.float64():
             col = pc.cast(col, pa.float64())
-        return np.asarray(col.to_numpy(zero_copy_only=False), dtype=np.float64), empty
+        return _float64s(col), empty
     try:
-        return np.asarray(pc.cast(col, pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64), empty
+        return _float64s(pc.cast(col, pa.float64())), empty
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         pass
     out = np.full(len(col), np.nan)
@@ -464,7 +508,7 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
 
     pa = require_pyarrow()
     global _LABEL_TEXT
-    _LABEL_TEXT = pa.array(["U", "Z", "ZU", ""], pa.string())
+    _LABEL_TEXT = _strings(["U", "Z", "ZU", ""])
     stderr = stderr or sys.stderr
     threads = _arrays.check_threads(threads)
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
@@ -497,7 +541,7 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
             else:
                 recs, take = pos, np.arange(total)
             if rejected:
-                idx = pa.array(take, mask=take < 0)
+                idx = _arrow(take, pa.int64(), take < 0)
                 cols = {c: t.column(c).take(idx) for c in t.column_names}
             else:
                 cols = {c: t.column(c) for c in t.column_names}
@@ -522,26 +566,26 @@ def run_sweep(path: str, out: Optional[str], *, method: str = "auto", count: int
                 msg_list.append(m)
                 msg_at[np.searchsorted(recs, r)] = len(msg_list) - 1
             where_line = lines[recs] if lines is not None else recs
-            cols["line" if lines is not None else "row"] = pa.array(where_line, pa.int64())
+            cols["line" if lines is not None else "row"] = _arrow(where_line, pa.int64())
             nn = n.copy()
             if errors:
                 nn[np.fromiter(errors, dtype=np.int64)] = 0
-            cols["n"] = pa.array(spread(nn, 0), pa.int64())
+            cols["n"] = _arrow(spread(nn, 0), pa.int64())
             ld = spread(res["loads"], np.nan)
-            cols["critical_force"] = pa.array(ld[:, 0], pa.float64(), mask=np.isnan(ld[:, 0]))
+            cols["critical_force"] = _arrow(ld[:, 0], pa.float64(), np.isnan(ld[:, 0]))
             for j in range(1, count):
-                cols[f"load{j + 1}"] = pa.array(ld[:, j], pa.float64(), mask=np.isnan(ld[:, j]))
+                cols[f"load{j + 1}"] = _arrow(ld[:, j], pa.float64(), np.isnan(ld[:, j]))
             if modes:
-                cols["label"] = _LABEL_TEXT.take(pa.array(np.minimum(spread(res["label"], 255), 3)))
+                cols["label"] = _LABEL_TEXT.take(_arrow(np.minimum(spread(res["label"], 255), 3), pa.int64()))
                 cols["signs"] = _ascii_rows(spread(res["signs"], 0))
                 hw = spread(res["half_waves"], 0)
-                cols["half_waves"] = pa.array(hw, pa.int64(), mask=hw == 0)
+                cols["half_waves"] = _arrow(hw, pa.int64(), hw == 0)
                 if res["angles"] is not None:
                     qa = spread(res["angles"], np.nan)
                     for j in range(qa.shape[1]):
-                        cols[f"q{j + 1}"] = pa.array(qa[:, j], pa.float64(), mask=np.isnan(qa[:, j]))
-            cols["error"] = pa.array(msg_list, pa.string()).take(pa.array(msg_at))
-            table = pa.table(cols)
+                        cols[f"q{j + 1}"] = _arrow(qa[:, j], pa.float64(), np.isnan(qa[:, j]))
+            cols["error"] = _strings(msg_list).take(_arrow(msg_at, pa.int32()))
+            table = pa.Table.from_arrays(list(cols.values()), names=list(cols))
             for i in np.flatnonzero(msg_at):
                 where = f"{path}:{where_line[i]}" if lines is not None else f"{path}: row {where_line[i]}"
                 print(f"{where}: {msg_list[msg_at[i]]}", file=stderr)
@@ -625,6 +669,12 @@ def _has_special(chunk: Any) -> bool:
     return any(ch in data for ch in (b",", b'"', b"\r", b"\n"))
 
 
+def _bool_values(arr: Any) -> np.ndarray:
+    """The values of a boolean pyarrow array (whatever they are under a null)."""
+    bits = np.frombuffer(arr.buffers()[1], dtype=np.uint8)
+    return np.unpackbits(bits, bitorder="little", count=arr.offset + len(arr))[arr.offset:].astype(bool)
+
+
 class _CsvOut:
     """CSV rows quoted only where a value needs it (RFC 4180: a delimiter, a quote or a line
     break), with pyarrow's writer: its ``"needed"`` style quotes every text value and its
@@ -660,8 +710,10 @@ class _CsvOut:
                 continue  # no row of this column needs quotes (a byte scan, no regex)
             m = pc.fill_null(pc.match_substring_regex(col, '[,"\r\n]'), False)
             need = m if need is None else pc.or_(need, m)
+        if need is not None and hasattr(need, "combine_chunks"):
+            need = need.combine_chunks()
         rows = np.zeros(table.num_rows, dtype=bool) if need is None \
-            else np.asarray(need.to_numpy(zero_copy_only=False), dtype=bool)
+            else _valid(need) & _bool_values(need)
         if not rows.any():
             pcsv.write_csv(table, self.sink, self.plain)
             return
