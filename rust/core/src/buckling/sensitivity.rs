@@ -141,6 +141,23 @@ impl Sensitivity {
         d_stiffness: &mut [f64],
     ) -> Result<(f64, bool)> {
         let n = lengths.len();
+        if lanes::supports(n) {
+            let mut b = ShortBlock::<1>::new();
+            for i in 0..n {
+                b.l[i][0] = lengths[i];
+                b.k[i][0] = stiffness[i];
+            }
+            b.load[0] = load;
+            short_block(&mut b, n);
+            if b.status[0] != OK {
+                return Err(short_error(b.status[0], n));
+            }
+            for i in 0..n {
+                d_lengths[i] = b.dl[i][0];
+                d_stiffness[i] = b.dk[i][0];
+            }
+            return Ok((load, b.degenerate[0]));
+        }
         let degenerate = n > 2 && {
             self.tgk.setup(lengths, stiffness);
             let c = self
@@ -374,6 +391,385 @@ fn mechanism_gradient(lengths: &[f64], stiffness: &[f64], d_stiffness: &mut [f64
     d_stiffness[b] = qb * qb / den;
 }
 
+// --- short chains: the same computation in lanes --------------------------------------------
+
+/// Rows per block of the short-chain kernel.
+const SHORT_LANES: usize = 8;
+const MAXN: usize = lanes::MAX_LINKS;
+const MAXM: usize = MAXN - 1;
+/// As in the Sturm sweep of [`Tgk`]: a zero pivot becomes this relative size, and the
+/// projective state is renormalised by exact powers of two outside `[2^-300, 2^300]`.
+const TINY_REL: f64 = 7.888609052210118e-31; // 2^-100
+const BIG: f64 = 2.037035976334486e90; // 2^300
+const SMALL: f64 = 4.909093465297727e-91; // 2^-300
+
+/// Per-lane outcome of [`short_block`].
+const OK: u8 = 0;
+const NO_SHAPE: u8 = 1;
+const MISSES_LOAD: u8 = 2;
+const OVERFLOW: u8 = 3;
+
+/// Inputs and outputs of one block of `W` chains of `n <= lanes::MAX_LINKS` links that are
+/// not mechanisms, laid out `[link][lane]`, with their certified critical forces.
+struct ShortBlock<const W: usize> {
+    l: [[f64; W]; MAXN],
+    k: [[f64; W]; MAXN],
+    load: [f64; W],
+    dl: [[f64; W]; MAXN],
+    dk: [[f64; W]; MAXN],
+    degenerate: [bool; W],
+    status: [u8; W],
+}
+
+impl<const W: usize> ShortBlock<W> {
+    fn new() -> Self {
+        Self {
+            l: [[1.0; W]; MAXN],
+            k: [[1.0; W]; MAXN],
+            load: [1.0; W],
+            dl: [[0.0; W]; MAXN],
+            dk: [[0.0; W]; MAXN],
+            degenerate: [false; W],
+            status: [OK; W],
+        }
+    }
+}
+
+#[inline(always)]
+fn pow2_inv(x: f64) -> f64 {
+    let e = ((x.to_bits() >> 52) & 0x7ff) as i64 - 1023;
+    f64::from_bits(((1023 - e).clamp(1, 2046) as u64) << 52)
+}
+
+/// [`Sensitivity::gradient_at`] for `W` short chains at once, lane by lane the same
+/// arithmetic whatever `W` (so a batch row and a single call agree bit for bit): the
+/// degeneracy count by the Sturm sweep of [`Tgk`], the shape by inverse iteration with
+/// partial pivoting (the row interchanges as per-lane selects), the derivatives of
+/// [`mode_gradient`].
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lane loops, indexed like the kernel's arrays
+fn short_block<const W: usize>(b: &mut ShortBlock<W>, n: usize) {
+    let m = n - 1;
+    let (l, k, load) = (&b.l, &b.k, &b.load);
+    let mut status = [OK; W];
+    // --- degeneracy: #loads < load (1 + DOUBLE_TOL) >= 2 ---
+    let mut kappa = [0.0; W];
+    let mut total = [0.0; W];
+    for j in 0..W {
+        kappa[j] = k[0][j] / (l[0][j] * l[0][j]);
+        let mut s = 0.0;
+        for row in l.iter().take(n) {
+            s += row[j];
+        }
+        total[j] = s;
+    }
+    if n > 2 {
+        let mut q = [1.0f64; W];
+        let mut e = [1.0f64; W];
+        let mut u = [0.0f64; W];
+        let mut neg = [1u32; W];
+        let mut suffix = [0.0f64; W];
+        let mut inv_next = [0.0f64; W];
+        let mut bad = [false; W];
+        let mut s = [0.0; W];
+        for j in 0..W {
+            inv_next[j] = 1.0 / l[n - 1][j];
+            s[j] = load[j] * (1.0 + DOUBLE_TOL);
+        }
+        for c in (0..m).rev() {
+            for j in 0..W {
+                let elastic = kappa[j] > 0.0;
+                let scale = if elastic { l[0][j] / total[j] } else { l[0][j] };
+                let kk = k[c + 1][j];
+                let inv = 1.0 / l[c][j];
+                let (ea, eb) = (kk * inv_next[j], kk * inv);
+                suffix[j] += l[c + 1][j];
+                let t = if elastic { scale * suffix[j] } else { 0.0 };
+                inv_next[j] = inv;
+                let mut en = s[j] * q[j] - ea * e[j];
+                if en == 0.0 {
+                    en = q[j] * TINY_REL;
+                }
+                let mut qn = en - eb * q[j];
+                if qn == 0.0 {
+                    qn = en * TINY_REL;
+                }
+                let un = if elastic { t * q[j] - ea * u[j] } else { u[j] };
+                neg[j] += ((en > 0.0) == (q[j] > 0.0)) as u32 + ((qn > 0.0) == (en > 0.0)) as u32;
+                let mx = qn.abs().max(en.abs());
+                let renorm = !(mx < BIG && mx > SMALL);
+                bad[j] |= !mx.is_finite();
+                let f = if renorm { pow2_inv(mx) } else { 1.0 };
+                q[j] = qn * f;
+                e[j] = en * f;
+                u[j] = un * f;
+            }
+        }
+        for j in 0..W {
+            let nu0 = neg[j] as i64 - n as i64;
+            let f = q[j] - kappa[j] * u[j];
+            let elastic = kappa[j] > 0.0;
+            let drop = elastic && ((f > 0.0) != (q[j] > 0.0) || f == 0.0);
+            if bad[j] || nu0 < 0 || (elastic && !f.is_finite()) {
+                status[j] = OVERFLOW;
+            }
+            b.degenerate[j] = nu0 - drop as i64 >= 2;
+        }
+    } else {
+        b.degenerate = [false; W];
+    }
+    // --- the tridiagonal M = K' T - load I, LU with partial pivoting ---
+    let mut lo = [[0.0f64; W]; MAXM];
+    let mut u0 = [[0.0f64; W]; MAXM];
+    let mut u1 = [[0.0f64; W]; MAXM];
+    let mut u2 = [[0.0f64; W]; MAXM];
+    let mut swap = [[false; W]; MAXM];
+    let mut scale = [0.0f64; W];
+    for i in 0..m {
+        for j in 0..W {
+            let kp = k[i + 1][j];
+            let (a, bb) = (1.0 / l[i][j], 1.0 / l[i + 1][j]);
+            u0[i][j] = kp * (a + bb) - load[j];
+            if i + 1 < m {
+                u1[i][j] = -kp * bb;
+                lo[i][j] = -k[i + 2][j] * bb;
+            }
+            scale[j] = scale[j]
+                .max(kp * (a + bb))
+                .max(load[j])
+                .max(u1[i][j].abs())
+                .max(lo[i][j].abs());
+        }
+    }
+    let mut tiny = [0.0; W];
+    for j in 0..W {
+        tiny[j] = f64::EPSILON * scale[j].max(f64::MIN_POSITIVE);
+    }
+    for i in 0..m.saturating_sub(1) {
+        for j in 0..W {
+            let sw = lo[i][j].abs() > u0[i][j].abs();
+            swap[i][j] = sw;
+            let (a, bb) = (u0[i + 1][j], u1[i + 1][j]);
+            let (o0, o1, o2, oi) = (u0[i][j], u1[i][j], u2[i][j], lo[i][j]);
+            // interchange: rows i and i + 1 swapped, then eliminated
+            let fs = o0 / oi;
+            // no interchange (a zero pivot replaced by tiny)
+            let p = if o0 == 0.0 { tiny[j] } else { o0 };
+            let fn_ = oi / p;
+            if sw {
+                u0[i][j] = oi;
+                u1[i][j] = a;
+                u2[i][j] = bb;
+                u0[i + 1][j] = o1 - fs * a;
+                u1[i + 1][j] = o2 - fs * bb;
+                lo[i][j] = fs;
+            } else {
+                u0[i][j] = p;
+                u0[i + 1][j] = a - fn_ * o1;
+                u1[i + 1][j] = bb - fn_ * o2;
+                lo[i][j] = fn_;
+            }
+        }
+    }
+    for j in 0..W {
+        if u0[m - 1][j] == 0.0 {
+            u0[m - 1][j] = tiny[j];
+        }
+    }
+    let mut finite = [true; W];
+    for i in 0..m {
+        for j in 0..W {
+            finite[j] &= u0[i][j].is_finite() && u1[i][j].is_finite() && u2[i][j].is_finite();
+        }
+    }
+    let fac = Tridiag {
+        lo: &lo,
+        u0: &u0,
+        u1: &u1,
+        u2: &u2,
+        swap: &swap,
+        m,
+    };
+    // Sherman-Morrison vector w = M^-1 t (elastic base)
+    let mut w = [[0.0f64; W]; MAXM];
+    let mut suffix = [0.0f64; W];
+    for i in (0..m).rev() {
+        for j in 0..W {
+            suffix[j] += l[i + 1][j];
+            w[i][j] = l[0][j] * suffix[j] / total[j];
+        }
+    }
+    fac.solve(&mut w);
+    // start: the bump s (S - s), then two steps of inverse iteration
+    let mut x = [[0.0f64; W]; MAXM];
+    let mut s = [0.0f64; W];
+    for i in 0..m {
+        for j in 0..W {
+            s[j] += l[i][j];
+            x[i][j] = s[j] * (total[j] - s[j]) / (total[j] * total[j]);
+        }
+    }
+    for _ in 0..2 {
+        fac.solve(&mut x);
+        let mut d = [0.0; W];
+        let mut c = [0.0; W];
+        for j in 0..W {
+            d[j] = 1.0 + kappa[j] * w[0][j];
+            c[j] = kappa[j] * x[0][j];
+        }
+        let mut mx = [0.0f64; W];
+        for i in 0..m {
+            for j in 0..W {
+                let v = if kappa[j] > 0.0 {
+                    d[j] * x[i][j] - c[j] * w[i][j]
+                } else {
+                    x[i][j]
+                };
+                x[i][j] = v;
+                mx[j] = mx[j].max(v.abs());
+            }
+        }
+        for j in 0..W {
+            if !(mx[j] > 0.0 && mx[j].is_finite()) {
+                finite[j] = false;
+                mx[j] = 1.0;
+            }
+        }
+        for row in x.iter_mut().take(m) {
+            for j in 0..W {
+                row[j] /= mx[j];
+            }
+        }
+    }
+    for j in 0..W {
+        if !finite[j] && status[j] == OK {
+            status[j] = NO_SHAPE;
+        }
+    }
+    // --- derivatives of the Rayleigh quotient (see `mode_gradient`) ---
+    let mut y = [[0.0f64; W]; MAXN + 1]; // node displacements, y_0 = y_n = 0
+    y[1..=m].copy_from_slice(&x[..m]);
+    let mut theta = [[0.0f64; W]; MAXN];
+    let mut den = [0.0f64; W];
+    for i in 0..n {
+        for j in 0..W {
+            let t = (y[i + 1][j] - y[i][j]) / l[i][j];
+            theta[i][j] = t;
+            den[j] += l[i][j] * t * t;
+        }
+    }
+    let mut fy = [0.0; W];
+    let mut s0 = [0.0; W];
+    let mut prev = [0.0; W];
+    let mut num = [0.0; W];
+    for j in 0..W {
+        fy[j] = k[0][j] * theta[0][j] / total[j];
+        s0[j] = total[j];
+    }
+    for i in 0..n {
+        for j in 0..W {
+            let t = theta[i][j];
+            let diff = t - prev[j];
+            let kk = k[i][j];
+            let a = s0[j] * fy[j];
+            let bb = load[j] * y[i][j];
+            let err_moment = (a.abs() + bb.abs()) / kk;
+            let err_diff = t.abs() + prev[j].abs();
+            let q = if kk > 0.0 && err_moment < err_diff {
+                (a - bb) / kk
+            } else {
+                diff
+            };
+            num[j] += kk * q * q;
+            b.dk[i][j] = q * q / den[j];
+            b.dl[i][j] = -(load[j] * t * t + 2.0 * fy[j] * t) / den[j];
+            s0[j] -= l[i][j];
+            prev[j] = t;
+        }
+    }
+    for j in 0..W {
+        let ok = den[j] > 0.0
+            && den[j].is_finite()
+            && (num[j] / den[j] - load[j]).abs() <= 1e-8 * load[j];
+        if !ok && status[j] == OK {
+            status[j] = MISSES_LOAD;
+        }
+    }
+    b.status = status;
+}
+
+/// The LU factors of [`short_block`]'s tridiagonal, lane by lane.
+struct Tridiag<'a, const W: usize> {
+    lo: &'a [[f64; W]; MAXM],
+    u0: &'a [[f64; W]; MAXM],
+    u1: &'a [[f64; W]; MAXM],
+    u2: &'a [[f64; W]; MAXM],
+    swap: &'a [[bool; W]; MAXM],
+    m: usize,
+}
+
+impl<const W: usize> Tridiag<'_, W> {
+    /// Solves `M x = b` in place (as [`Sensitivity::solve`], per lane).
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // lane loops, indexed like the kernel's arrays
+    fn solve(&self, x: &mut [[f64; W]; MAXM]) {
+        let m = self.m;
+        for i in 0..m.saturating_sub(1) {
+            for j in 0..W {
+                let (a, bb) = (x[i][j], x[i + 1][j]);
+                let sw = self.swap[i][j];
+                let (a, bb) = (if sw { bb } else { a }, if sw { a } else { bb });
+                x[i][j] = a;
+                x[i + 1][j] = bb - self.lo[i][j] * a;
+            }
+        }
+        for i in (0..m).rev() {
+            for j in 0..W {
+                let mut v = x[i][j];
+                if i + 1 < m {
+                    v -= self.u1[i][j] * x[i + 1][j];
+                }
+                if i + 2 < m {
+                    v -= self.u2[i][j] * x[i + 2][j];
+                }
+                x[i][j] = v / self.u0[i][j];
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn short_block_avx2(b: &mut ShortBlock<SHORT_LANES>, n: usize) {
+    short_block(b, n)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn short_block_avx512(b: &mut ShortBlock<SHORT_LANES>, n: usize) {
+    short_block(b, n)
+}
+
+fn short_block_dispatch(b: &mut ShortBlock<SHORT_LANES>, n: usize) {
+    match lanes::isa() {
+        // SAFETY: `lanes::isa()` returns only instruction sets this CPU has.
+        #[cfg(target_arch = "x86_64")]
+        lanes::Isa::Avx512 => unsafe { short_block_avx512(b, n) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        lanes::Isa::Avx2 => unsafe { short_block_avx2(b, n) },
+        _ => short_block(b, n),
+    }
+}
+
+fn short_error(status: u8, n: usize) -> Error {
+    match status {
+        NO_SHAPE => fail(n, "the mode shape vanished"),
+        OVERFLOW => fail(n, "overflow in the Sturm sweep"),
+        _ => fail(n, "the mode shape misses the certified load"),
+    }
+}
+
 /// Critical force and its derivatives for one chain (validated input assumed). O(n).
 pub fn critical_force_gradient(lengths: &[f64], stiffness: &[f64]) -> Result<Gradient> {
     let n = lengths.len();
@@ -458,8 +854,11 @@ pub fn critical_force_gradients(
         .zip(out.degenerate.par_chunks_mut(ROWS_PER_TASK))
         .enumerate()
         .for_each_init(
-            || (Sensitivity::new(), Vec::new()),
-            |(ws, pending), (c, (((f, dl), dk), dg))| {
+            || {
+                let blk = Box::new(ShortBlock::<SHORT_LANES>::new());
+                (Sensitivity::new(), Vec::new(), Vec::new(), blk)
+            },
+            |(ws, pending, done, blk), (c, (((f, dl), dk), dg))| {
                 if let Some(t) = &token {
                     if t.is_cancelled() {
                         record(c * ROWS_PER_TASK, Error::Interrupted);
@@ -472,6 +871,8 @@ pub fn critical_force_gradients(
                 // the rows it does not certify (and bad rows, for their error) as below
                 pending.clear();
                 pending.resize(f.len(), !lanes::supports(n));
+                done.clear();
+                done.resize(f.len(), false);
                 if lanes::supports(n) {
                     let rows = first * n..(first + f.len()) * n;
                     let (l, k) = (&lengths[rows.clone()], &stiffness[rows]);
@@ -479,8 +880,49 @@ pub fn critical_force_gradients(
                         *slot = f64::NAN;
                         pending[r] = true;
                     });
+                    // the certified rows that are not mechanisms, SHORT_LANES at a time
+                    let mut next = 0;
+                    loop {
+                        let mut ids = [usize::MAX; SHORT_LANES];
+                        let mut cnt = 0;
+                        while cnt < SHORT_LANES && next < f.len() {
+                            if !pending[next] && f[next] > 0.0 {
+                                ids[cnt] = next;
+                                cnt += 1;
+                            }
+                            next += 1;
+                        }
+                        if cnt == 0 {
+                            break;
+                        }
+                        for (j, &r) in ids.iter().enumerate() {
+                            let r = if j < cnt { r } else { ids[0] }; // padding: a copy of lane 0
+                            let row = first + r;
+                            for i in 0..n {
+                                blk.l[i][j] = lengths[row * n + i];
+                                blk.k[i][j] = stiffness[row * n + i];
+                            }
+                            blk.load[j] = f[r];
+                        }
+                        short_block_dispatch(blk, n);
+                        for (j, &r) in ids.iter().take(cnt).enumerate() {
+                            if blk.status[j] != OK {
+                                pending[r] = true; // reported by the row-by-row path below
+                                continue;
+                            }
+                            for i in 0..n {
+                                dl[r * n + i] = blk.dl[i][j];
+                                dk[r * n + i] = blk.dk[i][j];
+                            }
+                            dg[r] = blk.degenerate[j];
+                            done[r] = true;
+                        }
+                    }
                 }
                 for r in 0..f.len() {
+                    if done[r] {
+                        continue;
+                    }
                     let row = first + r;
                     let l = &lengths[row * n..(row + 1) * n];
                     let k = &stiffness[row * n..(row + 1) * n];
@@ -651,6 +1093,57 @@ mod tests {
         let ld: f64 = l.iter().zip(&g.d_lengths).map(|(a, b)| a * b).sum();
         assert!((kd - g.force).abs() < 1e-12 * g.force);
         assert!((ld + g.force).abs() < 1e-12 * g.force);
+    }
+
+    #[test]
+    fn short_lanes_agree_with_one_lane_bit_for_bit() {
+        // eight different chains in one block against each alone
+        let n = 6;
+        let mut blk = ShortBlock::<SHORT_LANES>::new();
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            10f64.powf(((seed >> 11) as f64 / (1u64 << 53) as f64) * 4.0 - 2.0)
+        };
+        let mut rows = vec![];
+        for j in 0..SHORT_LANES {
+            let l: Vec<f64> = (0..n).map(|_| rnd()).collect();
+            let mut k: Vec<f64> = (0..n).map(|_| rnd()).collect();
+            if j % 3 == 0 {
+                k[0] = 0.0; // passive base
+            }
+            let f = Banded::new().critical_force(&l, &k).unwrap();
+            for i in 0..n {
+                blk.l[i][j] = l[i];
+                blk.k[i][j] = k[i];
+            }
+            blk.load[j] = f;
+            rows.push((l, k, f));
+        }
+        short_block_dispatch(&mut blk, n);
+        for (j, (l, k, f)) in rows.iter().enumerate() {
+            let g = critical_force_gradient(l, k).unwrap();
+            assert_eq!(g.force, *f);
+            assert_eq!(blk.status[j], OK);
+            assert_eq!(g.degenerate, blk.degenerate[j]);
+            for i in 0..n {
+                assert_eq!(
+                    g.d_stiffness[i].to_bits(),
+                    blk.dk[i][j].to_bits(),
+                    "lane {j} joint {i}"
+                );
+                assert_eq!(
+                    g.d_lengths[i].to_bits(),
+                    blk.dl[i][j].to_bits(),
+                    "lane {j} link {i}"
+                );
+            }
+            // Euler's identities
+            let kd: f64 = k.iter().zip(&g.d_stiffness).map(|(a, b)| a * b).sum();
+            assert!((kd - f).abs() < 1e-12 * f);
+        }
     }
 
     #[test]
