@@ -1,6 +1,6 @@
 //! The planar serial chain: link lengths, joint stiffnesses and the unloaded shape (docs/theory.md §1).
 
-use crate::alloc::{try_filled, try_with_capacity};
+use crate::alloc::{out_of_memory, try_filled, try_with_capacity};
 use crate::error::{Error, Result};
 
 /// A validated planar chain of `n >= 2` rigid links joined by elastic revolute joints.
@@ -24,10 +24,42 @@ fn out_of_range(v: f64) -> bool {
     v < MAGNITUDE_RANGE.0 || v > MAGNITUDE_RANGE.1
 }
 
+/// Whether every length is in [`MAGNITUDE_RANGE`] and every stiffness is `0` or in it (NaN
+/// and infinities fail the comparisons), and at least one stiffness is not zero: branch-free
+/// over blocks of eight entries, so that the compiler vectorises it. [`validate`] words the
+/// error of what this rejects.
+#[inline]
+pub fn entries_ok(lengths: &[f64], stiffness: &[f64]) -> bool {
+    const B: usize = 8;
+    let (lo, hi) = MAGNITUDE_RANGE;
+    let mut good = [true; B];
+    let mut active = [false; B];
+    let len_ok = |x: f64| (x >= lo) & (x <= hi);
+    let (lc, kc) = (lengths.chunks_exact(B), stiffness.chunks_exact(B));
+    let (lr, kr) = (lc.remainder(), kc.remainder());
+    for (l, k) in lc.zip(kc) {
+        for j in 0..B {
+            let y = k[j];
+            good[j] &= len_ok(l[j]) & ((y == 0.0) | len_ok(y));
+            active[j] |= y != 0.0;
+        }
+    }
+    let mut ok = good.iter().all(|&g| g) && lr.len() == kr.len();
+    let mut any = active.iter().any(|&a| a);
+    for (&x, &y) in lr.iter().zip(kr) {
+        ok &= len_ok(x) & ((y == 0.0) | len_ok(y));
+        any |= y != 0.0;
+    }
+    ok & any
+}
+
 /// Checks lengths and stiffnesses of a chain without building it (used by batch paths
 /// that must not allocate per row).
 pub fn validate(lengths: &[f64], stiffness: &[f64]) -> Result<()> {
     let n = lengths.len();
+    if n >= 2 && stiffness.len() == n && entries_ok(lengths, stiffness) {
+        return Ok(());
+    }
     if n < 2 {
         return Err(Error::invalid(
             "lengths",
@@ -105,6 +137,26 @@ pub fn validate(lengths: &[f64], stiffness: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// `n` zeros, from zeroed memory (the pages of a large array are mapped on first use, not
+/// written here), or [`Error::OutOfMemory`].
+fn try_zeros(what: &'static str, n: usize) -> Result<Vec<f64>> {
+    use std::alloc::{alloc_zeroed, Layout};
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let layout = Layout::array::<f64>(n).map_err(|_| out_of_memory::<f64>(what, n, n))?;
+    // SAFETY: `layout` has a non-zero size; the pointer, when not null, is an allocation of
+    // the global allocator with the layout of `n` f64 (all bits zero: the value 0.0), which
+    // is what `Vec::from_raw_parts` requires for length and capacity `n`.
+    unsafe {
+        let p = alloc_zeroed(layout) as *mut f64;
+        if p.is_null() {
+            return Err(out_of_memory::<f64>(what, n, n));
+        }
+        Ok(Vec::from_raw_parts(p, n, n))
+    }
+}
+
 impl Chain {
     /// Builds and validates a chain. `initial_angles = None` is the straight chain.
     pub fn new(
@@ -115,7 +167,7 @@ impl Chain {
         validate(&lengths, &stiffness)?;
         let n = lengths.len();
         let initial_angles = match initial_angles {
-            None => try_filled("the initial angles", n, n, 0.0)?,
+            None => try_zeros("the initial angles", n)?,
             Some(q0) => {
                 if q0.len() != n {
                     return Err(Error::invalid(
@@ -186,7 +238,7 @@ impl Chain {
                 *k0 = 0.0;
             }
         }
-        let q0 = try_filled("the initial angles", n, n, 0.0)?;
+        let q0 = try_zeros("the initial angles", n)?;
         Chain::new(l, k, Some(q0))
     }
 

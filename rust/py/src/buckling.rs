@@ -67,8 +67,13 @@ fn critical_force(py: Python<'_>, chain: &Bound<'_, PyAny>, method: &str) -> PyR
         // Small chains are cheaper than a GIL release.
         Work::Inline => buckling::critical_force(inner, m).map_err(to_py),
         work => {
-            let owned = inner.clone();
-            run::owned(py, work, None, move || buckling::critical_force(&owned, m))?.map_err(to_py)
+            // The job holds a reference to the (immutable) chain, not a copy: copying a
+            // chain of 10^6 links costs as much as a quarter of its solve.
+            let chain: Py<PyChain> = c.clone().unbind();
+            run::owned(py, work, None, move || {
+                buckling::critical_force(&chain.get().inner, m)
+            })?
+            .map_err(to_py)
         }
     }
 }

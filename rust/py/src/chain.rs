@@ -1,7 +1,7 @@
 //! `chainstiff.Chain`: the validated, immutable chain, wrapping `chainstiff_core::Chain`.
 
 use chainstiff_core::Chain;
-use numpy::PyArray1;
+use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 
 use crate::convert::{check_bytes, int_arg, ro_array, vec1};
@@ -89,6 +89,30 @@ impl std::fmt::Display for Fmt {
     }
 }
 
+/// The values of a 1-D array-like: one copy of the memory of a contiguous float64 array,
+/// [`vec1`] for anything else.
+fn values(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+    if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+        if let Ok(ro) = a.try_readonly() {
+            if let Ok(s) = ro.as_slice() {
+                let mut v =
+                    chainstiff_core::alloc::try_with_capacity(name_of(name), s.len(), s.len())
+                        .map_err(to_py)?;
+                v.extend_from_slice(s);
+                return Ok(v);
+            }
+        }
+    }
+    vec1(obj, name)
+}
+
+fn name_of(name: &str) -> &'static str {
+    match name {
+        "lengths" => "the link lengths",
+        _ => "the joint stiffnesses",
+    }
+}
+
 #[pymethods]
 impl PyChain {
     #[new]
@@ -98,8 +122,8 @@ impl PyChain {
         stiffness: &Bound<'_, PyAny>,
         initial_angles: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let l = vec1(lengths, "lengths")?;
-        let k = vec1(stiffness, "stiffness")?;
+        let l = values(lengths, "lengths")?;
+        let k = values(stiffness, "stiffness")?;
         let q0 = match initial_angles {
             Some(a) if !a.is_none() => Some(vec1(a, "initial_angles")?),
             _ => None,

@@ -23,9 +23,10 @@
 //!
 //!    Every coefficient is a sum of positive products, accurate to a few ulps.
 //! 4. **Iteration** (a fixed schedule): one Laguerre step from `x = 0` (where `F, F', F''`
-//!    are `c_0, -c_1, 2 c_2`), [`LAGUERRE_STEPS`] more Laguerre steps on `G(-x)` (value and
-//!    derivatives by Horner; each towards the nearer root), then [`TGK_STEPS`] Halley steps
-//!    `x <- x - 2 F F' / (2 F'^2 - F F'')` with `F, F', F''` from the bidiagonal sweep itself
+//!    are `c_0, -c_1, 2 c_2`), [`POLY_STEPS`] Halley steps
+//!    `x <- x - 2 F F' / (2 F'^2 - F F'')` on `G(-x)` (value and derivatives by Horner; one
+//!    division and no square root each, where a Laguerre step needs both), then
+//!    [`TGK_STEPS`] Halley steps with `F, F', F''` from the bidiagonal sweep itself
 //!    (the banded solver's evaluation, accurate where the polynomial's coefficients are
 //!    ill-conditioned). For a polynomial with only real roots, Laguerre's step from the left
 //!    of the lowest root stays on its left and converges to it cubically; so does Halley's
@@ -57,8 +58,8 @@ use crate::chain::MAGNITUDE_RANGE;
 /// Longest chain the kernel takes (the polynomial's coefficient recursion is O(n^2)).
 pub const MAX_LINKS: usize = 16;
 
-/// Laguerre steps on the characteristic polynomial after the first one from 0.
-pub const LAGUERRE_STEPS: usize = 3;
+/// Halley steps on the characteristic polynomial after Laguerre's step from 0.
+pub const POLY_STEPS: usize = 4;
 
 /// Halley steps on the bidiagonal sweep's evaluation after the Laguerre steps.
 pub const TGK_STEPS: usize = 2;
@@ -452,7 +453,11 @@ fn block<const W: usize>(
         let disc = ((deg - 1.0) * (deg * f2h - fg * fg)).max(0.0).sqrt();
         x[j] = -deg * f / (fg - disc);
     }
-    for _ in 0..LAGUERRE_STEPS {
+    let mut plast = [0.0; W];
+    for _ in 0..POLY_STEPS {
+        // Halley's step on F(x) = G(-x) (one division, no square root): with p = G, p1 = G',
+        // p2 = G''/2 at -x, F = p, F' = -p1, F'' = 2 p2 and
+        // x - 2 F F' / (2 F'^2 - F F'') = x + p p1 / (p1^2 - p p2)
         let mut p = c[m];
         let mut p1 = [0.0; W];
         let mut p2 = [0.0; W];
@@ -465,14 +470,10 @@ fn block<const W: usize>(
             }
         }
         for j in 0..W {
-            // as above at x: F g = -p', F^2 h = p'^2 - 2 p p''; towards the nearer root (the
-            // larger denominator), so converged lanes stay put
-            let (f, fg) = (p[j], -p1[j]);
-            let f2h = fg * fg - 2.0 * p2[j] * f;
-            let disc = ((deg - 1.0) * (deg * f2h - fg * fg)).max(0.0).sqrt();
-            let step = -deg * f / (fg + disc.copysign(fg));
+            let step = p[j] * p1[j] / (p1[j] * p1[j] - p[j] * p2[j]);
             // p == 0: x is the root (the step is 0/0)
-            x[j] += if p[j] == 0.0 { 0.0 } else { step };
+            plast[j] = if p[j] == 0.0 { 0.0 } else { step };
+            x[j] += plast[j];
         }
     }
 
@@ -480,7 +481,7 @@ fn block<const W: usize>(
     // accurate as the banded solver's evaluation: each pivot exact for slightly perturbed
     // entries), which removes the polynomial's conditioning from the answer; a lane whose
     // last step is larger than STEP_TOL relatively is not taken as converged (fallback)
-    let mut last = [0.0; W];
+    let mut last = plast;
     for _ in 0..TGK_STEPS {
         let (mut q, mut e, mut u) = ([1.0; W], [1.0; W], [0.0; W]);
         let (mut dq, mut de, mut du) = ([0.0; W], [0.0; W], [0.0; W]);
