@@ -136,3 +136,32 @@ def test_bad_rows_raise_the_error_of_a_single_chain():
     out = cs.critical_forces(L, K, on_invalid="nan")
     assert np.isnan(out[[3, 7, 9, 12]]).all()
     assert np.isfinite(np.delete(out, [3, 7, 9, 12])).all()
+
+
+def test_one_core_call_reports_progress_and_row_offset():
+    L, K = hard_batch(200_000, 4, 4.0, seed=21)
+    seen = []
+    got = _core.critical_forces(L, K, progress=seen.append)
+    assert np.array_equal(got, cs.critical_forces(L, K))
+    assert seen and seen[-1] == len(L) and seen == sorted(seen)
+    assert np.array_equal(cs.critical_forces(L, K, progress=True), got)
+    K[150_000, 2] = -3.0
+    with pytest.raises(cs.InvalidInputError, match=r"^row 150007: stiffness\[2\] must be >= 0"):
+        cs.critical_forces(L, K, row_offset=7)
+    with pytest.raises(cs.InvalidInputError, match=r"^row 150007: stiffness\[2\] must be >= 0"):
+        cs.critical_forces(L, K, row_offset=7, progress=True)
+
+
+def test_a_failing_progress_callback_stops_the_batch():
+    L, K = hard_batch(400_000, 10, 4.0, seed=22)
+
+    def boom(done):
+        if done < len(L):
+            raise RuntimeError("stop")
+
+    try:
+        _core.critical_forces(L, K, progress=boom)
+    except RuntimeError as e:
+        assert str(e) == "stop"
+    # the process stays usable and the numbers unchanged
+    assert np.array_equal(cs.critical_forces(L[:100], K[:100]), cs.critical_forces(L, K)[:100])

@@ -63,8 +63,8 @@ def _check_loads(chain: Chain, method: str, got: Sequence[float], ref: Sequence[
 #: The buckling solvers (``method=``).
 METHODS = ("auto", "paper", "dense", "banded")
 
-#: Rows per call into the core in :func:`critical_forces` (bounds memory, lets a progress
-#: bar advance between chunks).
+#: Rows per call into the core in :func:`buckling_loads` (bounds memory, lets a progress
+#: bar advance between chunks); :func:`critical_forces` makes one call.
 CHUNK_ROWS = 1 << 16
 
 
@@ -244,7 +244,7 @@ def critical_forces(
         (``"row 3: stiffness[1] must be >= 0, got -1"``); ``"nan"``: NaN for that row.
         A solver failure on a valid row is always raised (:class:`ConvergenceError`).
     progress : bool
-        Show a tqdm progress bar over chunks of ``CHUNK_ROWS`` rows.
+        Show a tqdm progress bar (the whole batch is still one parallel call).
     row_offset : int
         Global index of the first row, for error messages when the caller works in chunks
         (row ``b`` of this call is reported as ``row_offset + b``).
@@ -276,18 +276,25 @@ def critical_forces(
     row_offset = _arrays.check_row_offset(row_offset)
     rows = _arrays.as_rows(lengths, stiffness)
     L, K = rows.lengths, rows.stiffness
-    out = np.empty(L.shape[0])
     if gradient:
         from ._design import critical_forces_gradient
 
         return critical_forces_gradient(L, K, threads, on_invalid, progress)
 
-    def chunk(start: int, stop: int) -> None:
-        out[start:stop] = _core.critical_forces_at(
-            L[start:stop], K[start:stop], threads, on_invalid, row_offset + start
-        )
+    if not progress:
+        out = _core.critical_forces(L, K, threads, on_invalid, row_offset=row_offset)
+        return _arrays.shape_like(rows, out)
+    # one core call; the bar advances from the calling thread while the workers run
+    from tqdm.auto import tqdm
 
-    _arrays.run_chunks(L.shape[0], CHUNK_ROWS, progress, "critical_forces", chunk)
+    bar = tqdm(total=L.shape[0], unit="chain", desc="critical_forces")
+    try:
+        out = _core.critical_forces(
+            L, K, threads, on_invalid, row_offset=row_offset,
+            progress=lambda done: bar.update(done - bar.n),
+        )
+    finally:
+        bar.close()
     return _arrays.shape_like(rows, out)
 
 

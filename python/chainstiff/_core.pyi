@@ -54,6 +54,8 @@ def critical_forces(
     on_invalid: str = "raise",
     start: Optional[int] = 0,
     stop: Optional[int] = None,
+    *,
+    row_offset: Optional[int] = None,
     progress: Optional[Callable[[int], object]] = None,
 ) -> npt.NDArray[np.float64]: ...
 def simd_level() -> str: ...

@@ -1,6 +1,8 @@
 //! Bindings of straight-chain buckling: convert, release the GIL, map errors.
 
-use chainstiff_core::buckling::{self, lanes, Method, Mode, OnInvalid, RowError};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use chainstiff_core::buckling::{self, batch, lanes, Method, Mode, OnInvalid, RowError};
 use chainstiff_core::Error;
 use numpy::{PyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
@@ -8,7 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::chain::PyChain;
-use crate::convert::{arr2, check_bytes, opt_int_arg, shape_str};
+use crate::convert::{arr2, check_bytes, opt_index_arg, opt_int_arg, shape_str};
 use crate::errors::{invalid, to_py};
 use crate::pool;
 use crate::run::{self, Work};
@@ -142,9 +144,13 @@ fn row_err(e: RowError) -> PyErr {
 }
 
 /// Critical forces of the rows of ``lengths`` and ``stiffness`` (2-D float arrays of the
-/// same shape ``(B, n)``), rows ``start..stop``, into a new ``(stop - start,)`` array.
+/// same shape ``(B, n)``), rows ``start..stop``, into a new ``(stop - start,)`` array, in one
+/// parallel call. Errors name row ``row_offset + b``; ``progress``, if given, is called with
+/// the number of rows done so far while a long batch runs (from the calling thread, every
+/// 20 ms) and once at the end.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=None, stop=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=None, stop=None, *, row_offset=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
 fn critical_forces<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
@@ -153,9 +159,13 @@ fn critical_forces<'py>(
     on_invalid: &str,
     start: Option<&Bound<'py, PyAny>>,
     stop: Option<&Bound<'py, PyAny>>,
+    row_offset: Option<&Bound<'py, PyAny>>,
+    progress: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
     let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
+    let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
+    let progress = progress.filter(|p| !p.is_none());
     let start = opt_int_arg(start, "start")?.unwrap_or(0);
     let stop = opt_int_arg(stop, "stop")?;
     if start < 0 || stop.is_some_and(|s| s < 0) {
@@ -190,10 +200,30 @@ fn critical_forces<'py>(
         Work::Inline => Work::Short,
         w => w,
     };
-    let res = run::borrowed(py, work, threads, || {
-        buckling::critical_forces(ls, ks, n, &mut out, oi, start)
+    let first_row = row_offset.checked_add(start).ok_or_else(|| {
+        invalid(format!(
+            "row_offset + start must fit in an index, got {row_offset} + {start}"
+        ))
     })?;
+    let done = AtomicUsize::new(0);
+    let res = {
+        let done = &done;
+        let job = || batch::critical_forces_counted(ls, ks, n, &mut out, oi, first_row, Some(done));
+        match progress {
+            None => run::borrowed(py, work, threads, job)?,
+            Some(p) => {
+                let p = p.clone().unbind();
+                let mut tick = move |py: Python<'_>| -> PyResult<()> {
+                    p.call1(py, (done.load(Ordering::Relaxed),)).map(drop)
+                };
+                run::borrowed_ticking(py, work, threads, job, Some(&mut tick))?
+            }
+        }
+    };
     res.map_err(row_err)?;
+    if let Some(p) = progress {
+        p.call1((done.load(Ordering::Relaxed),))?;
+    }
     let arr = PyArray1::from_vec(py, out);
     Ok(arr)
 }

@@ -64,14 +64,29 @@ fn job<R>(token: &Token, f: impl FnOnce() -> R, tx: mpsc::Sender<Sent<R>>) {
     let _ = tx.send(r);
 }
 
-/// Waits for the job's value, checking for signals every [`POLL`]. `Err` is the exception
-/// of a signal handler; the token is then cancelled.
-fn wait<R>(rx: &Receiver<Sent<R>>, token: &Token) -> Result<Sent<R>, PyErr> {
+/// Something the waiting thread runs, with the GIL, every [`POLL`] of a long call (a
+/// progress bar's update); an error stops the call like a signal handler's.
+pub type Tick<'a> = &'a mut (dyn FnMut(Python<'_>) -> PyResult<()> + Send);
+
+/// Waits for the job's value, checking for signals (and running `tick`) every [`POLL`].
+/// `Err` is the exception of a signal handler or of `tick`; the token is then cancelled.
+fn wait<R>(
+    rx: &Receiver<Sent<R>>,
+    token: &Token,
+    mut tick: Option<Tick<'_>>,
+) -> Result<Sent<R>, PyErr> {
     loop {
         match rx.recv_timeout(POLL) {
             Ok(r) => return Ok(r),
             Err(RecvTimeoutError::Timeout) => {
-                if let Err(e) = Python::attach(|py| py.check_signals()) {
+                let polled = Python::attach(|py| {
+                    py.check_signals()?;
+                    match tick.as_mut() {
+                        Some(t) => t(py),
+                        None => Ok(()),
+                    }
+                });
+                if let Err(e) = polled {
                     token.cancel();
                     return Err(e);
                 }
@@ -104,6 +119,18 @@ pub fn borrowed<R: Send>(
     threads: Option<usize>,
     f: impl FnOnce() -> R + Send,
 ) -> PyResult<R> {
+    borrowed_ticking(py, work, threads, f, None)
+}
+
+/// [`borrowed`], running `tick` every [`POLL`] while a [`Work::Long`] job runs (shorter work
+/// never calls it).
+pub fn borrowed_ticking<R: Send>(
+    py: Python<'_>,
+    work: Work,
+    threads: Option<usize>,
+    f: impl FnOnce() -> R + Send,
+    tick: Option<Tick<'_>>,
+) -> PyResult<R> {
     if work == Work::Inline {
         return Ok(f());
     }
@@ -117,7 +144,7 @@ pub fn borrowed<R: Send>(
         pool.in_place_scope(|s| {
             let token = &token;
             s.spawn(move |_| job(token, f, tx));
-            wait(&rx, token)
+            wait(&rx, token, tick)
             // Leaving the scope waits for the job, which stops at its next check.
         })
     })?;
@@ -142,7 +169,7 @@ pub fn owned<R: Send + 'static>(
         let token = token.clone();
         pool.spawn(move || job(&token, f, tx));
     }
-    let out = py.detach(move || match wait(&rx, &token) {
+    let out = py.detach(move || match wait(&rx, &token, None) {
         Ok(r) => Ok(r),
         Err(e) => {
             if rx.recv_timeout(GRACE).is_err() {

@@ -13,7 +13,7 @@
 
 use std::fmt;
 use std::str::FromStr;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use rayon::prelude::*;
@@ -80,6 +80,20 @@ pub fn critical_forces(
     out: &mut [f64],
     on_invalid: OnInvalid,
     first_row: usize,
+) -> Result<(), RowError> {
+    critical_forces_counted(lengths, stiffness, n, out, on_invalid, first_row, None)
+}
+
+/// [`critical_forces`], adding to `done` the number of rows finished as the work proceeds
+/// (every [`ROWS_PER_TASK`] rows; a progress bar reads it from another thread).
+pub fn critical_forces_counted(
+    lengths: &[f64],
+    stiffness: &[f64],
+    n: usize,
+    out: &mut [f64],
+    on_invalid: OnInvalid,
+    first_row: usize,
+    done: Option<&AtomicUsize>,
 ) -> Result<(), RowError> {
     let rows = out.len();
     // rows * n may overflow usize (a caller-given n): then no slice can have that shape
@@ -158,6 +172,9 @@ pub fn critical_forces(
                     .iter_mut()
                     .enumerate()
                     .for_each(|(r, s)| solve_row(r, s));
+            }
+            if let Some(d) = done {
+                d.fetch_add(chunk.len(), Ordering::Relaxed);
             }
         });
     if interrupted.into_inner() {
