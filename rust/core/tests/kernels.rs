@@ -224,7 +224,8 @@ fn batch_is_the_same_on_one_and_many_threads() {
 }
 
 /// The lean sweep against the banded solver's iteration on random chains of 17 to 5000 links
-/// (two and eight decades), certified again by the banded solver's counts.
+/// (two, eight and twelve decades), certified again by the banded solver's counts; at two and
+/// eight decades the lean sweep must take (certify) at least 95% of them.
 #[test]
 fn lean_matches_banded() {
     let mut taken = 0;
@@ -234,20 +235,23 @@ fn lean_matches_banded() {
         .iter()
         .enumerate()
     {
-        for decades in [2.0, 8.0] {
+        for decades in [2.0, 8.0, 12.0] {
             let rows = if n <= 200 { 60 } else { 6 };
+            // over twelve decades many chains go to the banded solver (a pivot below 2^-600
+            // within a block of links); those taken must still be exact and certified
+            let counted = decades < 10.0;
             let (l, k) = chains(rows, n, decades, 300 + i as u64);
             for r in 0..rows {
                 let (lr, kr) = (&l[r * n..(r + 1) * n], &k[r * n..(r + 1) * n]);
                 if validate(lr, kr).is_err() || kr.iter().filter(|&&v| v == 0.0).count() >= 2 {
                     continue;
                 }
-                total += 1;
+                total += counted as usize;
                 let want = Banded::new().loads(lr, kr, 1).unwrap()[0];
                 let Some(got) = lean::critical_force(lr, kr).unwrap() else {
                     continue;
                 };
-                taken += 1;
+                taken += counted as usize;
                 let delta = 1e-13 * (n as f64 / 1e4).sqrt().max(1.0);
                 assert!(
                     rel(got, want) <= 1e-13,

@@ -6,25 +6,30 @@
 //! module evaluates the same recursion with nothing else on the critical path:
 //!
 //! - the coefficients `(ea, eb, t)` are computed by the same operations as
-//!   [`super::bidiagonal::Tgk::setup`] and divided by a power of two `sigma` above every load
-//!   (exact), folded into the first sweep (at `s = 0`), so every coefficient is `<= 1` and the
-//!   state grows at most threefold per link;
+//!   [`super::bidiagonal::Tgk::setup`] (the total length, which `t` needs, is the last of the
+//!   suffix sums plus `L_1`, so no pass sums the lengths first) and divided by a power of two
+//!   `sigma` above every load (exact), folded into the first sweep (at `s = 0`), so every
+//!   coefficient is `<= 1` and the state grows at most threefold per link;
 //! - hence the overflow check (and the power-of-two renormalisation) runs once every
 //!   [`CHECK_EVERY`] links instead of on every link;
 //! - no zero-pivot substitution: a pivot below `2^-600` in magnitude (after which a
 //!   substituted or subnormal value could change a sign) sets a flag, and the whole
 //!   computation is handed back to the banded solver;
 //! - the Sturm count is read from sign bits (`(x ^ y) >> 63`), no compare-and-branch;
-//! - Laguerre's iteration stops as soon as its step is below [`STOP`] relatively: the
-//!   convergence is cubic, so the next iterate, which is returned, is exact to rounding, and
-//!   the sweep that would only confirm it is saved;
-//! - both certificate counts, at `v (1 -+ delta)`, run in one pass (two independent chains).
+//! - the updates are ordered so that each recursion's loop-carried dependency is one product
+//!   and two sums per link (the derivatives' included);
+//! - once Laguerre's step is below [`NEAR`] relatively, the next sweep at `x` also computes
+//!   the certificate's two counts at `x (1 -+ delta)` (three independent recursions in one
+//!   pass); when they certify and the step from `x` lands between them, that candidate is
+//!   returned: it is exact to rounding (the convergence is cubic) and certified, without a
+//!   sweep that would only confirm it.
 //!
-//! The state differs from the banded solver's by exact powers of two only, so every count is
-//! the count the banded solver computes, and the answer is certified by its criterion
+//! The coefficients are the banded solver's up to exact powers of two (and the rounding of
+//! the total length, summed in the other order), so the counts are the ones the banded
+//! solver computes, and the answer is certified by its criterion
 //! (`#loads < v (1 - delta) == 0 < #loads < v (1 + delta)`). Anything unusual (a count other
-//! than 0 or 1 during the iteration, a step out of the bracket, a flag, a failed certificate,
-//! too many steps) returns `None` and the banded solver answers.
+//! than 0 or 1 during the iteration, a step out of the bracket, a flag, too many steps)
+//! returns `None` and the banded solver answers.
 
 use super::lanes;
 use crate::alloc::try_with_capacity;
@@ -36,8 +41,9 @@ pub const MIN_LINKS: usize = lanes::MAX_LINKS + 1;
 /// Links between overflow checks.
 pub const CHECK_EVERY: usize = 8;
 
-/// Relative Laguerre step below which the next iterate is taken as converged.
-pub const STOP: f64 = 3e-6;
+/// Relative Laguerre step below which the next sweep also runs the certificate's two counts
+/// (the step after it is then far below the certificate's width: the iteration is cubic).
+pub const NEAR: f64 = 2e-5;
 
 /// Sweeps of Laguerre's iteration before giving up to the banded solver.
 const MAX_STEPS: usize = 40;
@@ -103,11 +109,11 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
     }
     let m = n - 1;
     let mut coef: Vec<[f64; 3]> = try_with_capacity("the lean sweep's coefficients", n, m)?;
-    // as `Tgk::setup`, operation for operation
+    // as `Tgk::setup`, with the suffix sums of the lengths stored in place of `t` (the first
+    // sweep scales them once the total is known: the total is the last suffix sum plus
+    // `L_1`, so no separate pass sums the lengths)
     let kappa = stiffness[0] / (lengths[0] * lengths[0]);
     let elastic = kappa > 0.0;
-    let total: f64 = if elastic { lengths.iter().sum() } else { 1.0 };
-    let scale = lengths[0] / total;
     let mut suffix = 0.0;
     let mut inv_next = 1.0 / lengths[n - 1];
     let (mut prev_ea, mut gmax) = (0.0f64, 0.0f64);
@@ -117,13 +123,15 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
         let ea = k * inv_next;
         let eb = k * inv;
         suffix += lengths[c + 1];
-        let t = if elastic { scale * suffix } else { 0.0 };
-        coef.push([ea, eb, t]);
-        gmax = gmax.max(ea + eb).max(ea + prev_ea);
+        coef.push([ea, eb, suffix]);
+        // one max on the loop-carried path (the same value as two in a row)
+        gmax = gmax.max((ea + eb).max(ea + prev_ea));
         prev_ea = eb;
         inv_next = inv;
     }
     gmax = gmax.max(prev_ea);
+    let total = if elastic { suffix + lengths[0] } else { 1.0 };
+    let scale = if elastic { lengths[0] / total } else { 0.0 };
     let t1 = if elastic {
         lengths[0] * (total - lengths[0]) / total
     } else {
@@ -141,7 +149,7 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
     );
     let mut sw = Sweep { coef, kappa };
     // the first sweep, at s = 0, scales the coefficients as it goes
-    let Some(ev) = sw.eval_at_zero(inv_sigma) else {
+    let Some(ev) = sw.eval_at_zero(inv_sigma, scale) else {
         return Ok(None);
     };
     let deg = m as f64;
@@ -156,14 +164,35 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
     let (mut lo, mut hi) = (0.0f64, upper * inv_sigma);
     let mut x = laguerre(&ev, 0.0, true);
     let delta = 1e-13 * (m as f64 / 1e4).sqrt().max(1.0);
+    // the last relative step; once below NEAR the next sweep also counts at x (1 -+ delta)
+    let mut step = 1.0f64;
     for _ in 0..MAX_STEPS {
-        if !(x > lo && x < hi) {
+        // (x may equal a bracket end: a converged step of zero)
+        if !(x > 0.0 && x >= lo && x <= hi) {
             return Ok(None);
         }
         crate::cancel::check()?;
-        let Some(ev) = sw.eval(x) else {
-            return Ok(None);
+        let (a, b) = (x * (1.0 - delta), x * (1.0 + delta));
+        let near = step <= NEAR;
+        let (ev, counts) = if near {
+            match sw.eval_count2(x, a, b) {
+                Some((ev, ca, cb)) => (ev, Some((ca, cb))),
+                None => return Ok(None),
+            }
+        } else {
+            match sw.eval(x) {
+                Some(ev) => (ev, None),
+                None => return Ok(None),
+            }
         };
+        if ev.g.is_infinite() {
+            // F(x) == 0: x is the load to rounding; certified by the counts, if they were
+            // taken, else the banded solver answers
+            return Ok(match counts {
+                Some((0, cb)) if cb >= 1 => Some(x * sigma),
+                _ => None,
+            });
+        }
         let right = match ev.count {
             0 => {
                 lo = x;
@@ -179,12 +208,18 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
         if !(cand >= lo && cand <= hi) {
             return Ok(None);
         }
-        if (cand - x).abs() <= STOP * cand {
-            let (a, b) = (cand * (1.0 - delta), cand * (1.0 + delta));
-            return Ok(match sw.count2(a, b) {
-                Some((0, cb)) if cb >= 1 => Some(cand * sigma),
-                _ => None,
-            });
+        step = (cand - x).abs() / cand;
+        // certified: no load below a, one at least below b, and the converged value in
+        // between (the step from x is then below delta, so cand is exact to rounding: the
+        // iteration is cubic)
+        if let Some((ca, cb)) = counts {
+            if ca == 0 && cb >= 1 && cand >= a && cand <= b {
+                return Ok(Some(cand * sigma));
+            }
+            if cand == x {
+                // converged but not certified here: the banded solver answers
+                return Ok(None);
+            }
         }
         x = cand;
     }
@@ -192,15 +227,15 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
 }
 
 impl Sweep {
-    /// `F'/F` and `(F'/F)^2 - F''/F` at `s = 0`, scaling the coefficients by `inv_sigma` on
-    /// the way (zero pivots substituted as in the banded solver: only the start depends on
-    /// this sweep).
-    fn eval_at_zero(&mut self, inv_sigma: f64) -> Option<Eval> {
+    /// `F'/F` and `(F'/F)^2 - F''/F` at `s = 0`, scaling the coefficients by `inv_sigma` (and
+    /// the suffix sums by `scale` into `t`) on the way (zero pivots substituted as in the
+    /// banded solver: only the start depends on this sweep).
+    fn eval_at_zero(&mut self, inv_sigma: f64, scale: f64) -> Option<Eval> {
         let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
         let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
         let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
         for c in self.coef.iter_mut() {
-            let [ea, eb, t] = [c[0] * inv_sigma, c[1] * inv_sigma, c[2] * inv_sigma];
+            let [ea, eb, t] = [c[0] * inv_sigma, c[1] * inv_sigma, scale * c[2] * inv_sigma];
             *c = [ea, eb, t];
             let mut en = -ea * e;
             if en == 0.0 {
@@ -237,18 +272,35 @@ impl Sweep {
 
     /// Count and logarithmic derivatives at the scaled shift `s` (lean; `None` on a flag).
     fn eval(&self, s: f64) -> Option<Eval> {
+        self.sweep::<false>(s, 0.0, 0.0).map(|r| r.0)
+    }
+
+    /// [`Sweep::eval`] at `s` and the Sturm counts at `a` and `b`, in one pass (three
+    /// independent recursions side by side).
+    fn eval_count2(&self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
+        self.sweep::<true>(s, a, b)
+    }
+
+    /// The sweep at `s` (count, `F`, `F'`, `F''`) and, with `COUNTS`, the counts at `a` and
+    /// `b`. The updates are ordered so that each recursion's own dependency is one product
+    /// and two sums per link (`de' = (q - ea de) + s dq`, ...), the rest off its path.
+    #[inline(always)]
+    fn sweep<const COUNTS: bool>(&self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
         let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
         let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
         let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut qa, mut ea_, mut ua) = (1.0f64, 1.0f64, 0.0f64);
+        let (mut qb, mut eb_, mut ub) = (1.0f64, 1.0f64, 0.0f64);
         let mut diff = 0u64;
+        let (mut da, mut db) = (0u64, 0u64);
         let mut small = false;
         for block in self.coef.chunks(CHECK_EVERY) {
             for &[ea, eb, t] in block {
                 let en = s * q - ea * e;
                 let qn = en - eb * q;
-                let den = q + s * dq - ea * de;
+                let den = (q - ea * de) + s * dq;
                 let dqn = den - eb * dq;
-                let d2en = 2.0 * dq + s * d2q - ea * d2e;
+                let d2en = (2.0 * dq - ea * d2e) + s * d2q;
                 let d2qn = d2en - eb * d2q;
                 u = t * q - ea * u;
                 du = t * dq - ea * du;
@@ -256,6 +308,18 @@ impl Sweep {
                 diff += sign_differs(en, q) + sign_differs(qn, en);
                 small |= tiny(en) | tiny(qn);
                 (q, e, dq, de, d2q, d2e) = (qn, en, dqn, den, d2qn, d2en);
+                if COUNTS {
+                    let en = a * qa - ea * ea_;
+                    let qn = en - eb * qa;
+                    ua = t * qa - ea * ua;
+                    let fn_ = b * qb - ea * eb_;
+                    let gn = fn_ - eb * qb;
+                    ub = t * qb - ea * ub;
+                    da += sign_differs(en, qa) + sign_differs(qn, en);
+                    db += sign_differs(fn_, qb) + sign_differs(gn, fn_);
+                    small |= tiny(en) | tiny(qn) | tiny(fn_) | tiny(gn);
+                    (qa, ea_, qb, eb_) = (qn, en, gn, fn_);
+                }
             }
             let mx = q.abs().max(e.abs());
             if !(mx < BIG && mx > SMALL) {
@@ -266,73 +330,62 @@ impl Sweep {
                 (q, e, dq, de, d2q, d2e) = (q * f, e * f, dq * f, de * f, d2q * f, d2e * f);
                 (u, du, d2u) = (u * f, du * f, d2u * f);
             }
+            if COUNTS {
+                let mx = qa.abs().max(ea_.abs());
+                if !(mx < BIG && mx > SMALL) {
+                    if !mx.is_finite() {
+                        return None;
+                    }
+                    let f = pow2_inv(mx);
+                    (qa, ea_, ua) = (qa * f, ea_ * f, ua * f);
+                }
+                let mx = qb.abs().max(eb_.abs());
+                if !(mx < BIG && mx > SMALL) {
+                    if !mx.is_finite() {
+                        return None;
+                    }
+                    let f = pow2_inv(mx);
+                    (qb, eb_, ub) = (qb * f, eb_ * f, ub * f);
+                }
+            }
         }
         if small {
             return None;
         }
         let k = self.kappa;
-        let mut count = self.coef.len() as i64 - diff as i64;
+        let m = self.coef.len() as i64;
+        let mut count = m - diff as i64;
+        let (mut ca, mut cb) = (m - da as i64, m - db as i64);
         let (f, f1, f2) = (q - k * u, dq - k * du, d2q - k * d2u);
         if k > 0.0 {
-            if f == 0.0 || !f.is_finite() {
+            if !f.is_finite() {
                 return None;
             }
             count -= sign_differs(f, q) as i64;
+            if COUNTS {
+                let (fa, fb) = (qa - k * ua, qb - k * ub);
+                if fa == 0.0 || fb == 0.0 || !(fa.is_finite() && fb.is_finite()) {
+                    return None;
+                }
+                ca -= sign_differs(fa, qa) as i64;
+                cb -= sign_differs(fb, qb) as i64;
+            }
+        }
+        if f == 0.0 {
+            // s is a load to rounding (its count is ambiguous): `g` infinite says so
+            let inf = f64::INFINITY;
+            return Some((
+                Eval {
+                    count,
+                    g: inf,
+                    h: inf,
+                },
+                ca,
+                cb,
+            ));
         }
         let g = f1 / f;
         let h = g * g - f2 / f;
-        (g.is_finite() && h.is_finite()).then_some(Eval { count, g, h })
-    }
-
-    /// The Sturm counts at the scaled shifts `a` and `b`, in one pass (`None` on a flag).
-    fn count2(&self, a: f64, b: f64) -> Option<(i64, i64)> {
-        let (mut qa, mut ea_, mut ua) = (1.0f64, 1.0f64, 0.0f64);
-        let (mut qb, mut eb_, mut ub) = (1.0f64, 1.0f64, 0.0f64);
-        let (mut da, mut db) = (0u64, 0u64);
-        let mut small = false;
-        for block in self.coef.chunks(CHECK_EVERY) {
-            for &[ea, eb, t] in block {
-                let en = a * qa - ea * ea_;
-                let qn = en - eb * qa;
-                ua = t * qa - ea * ua;
-                let fn_ = b * qb - ea * eb_;
-                let gn = fn_ - eb * qb;
-                ub = t * qb - ea * ub;
-                da += sign_differs(en, qa) + sign_differs(qn, en);
-                db += sign_differs(fn_, qb) + sign_differs(gn, fn_);
-                small |= tiny(en) | tiny(qn) | tiny(fn_) | tiny(gn);
-                (qa, ea_, qb, eb_) = (qn, en, gn, fn_);
-            }
-            let mx = qa.abs().max(ea_.abs());
-            if !(mx < BIG && mx > SMALL) {
-                if !mx.is_finite() {
-                    return None;
-                }
-                let f = pow2_inv(mx);
-                (qa, ea_, ua) = (qa * f, ea_ * f, ua * f);
-            }
-            let mx = qb.abs().max(eb_.abs());
-            if !(mx < BIG && mx > SMALL) {
-                if !mx.is_finite() {
-                    return None;
-                }
-                let f = pow2_inv(mx);
-                (qb, eb_, ub) = (qb * f, eb_ * f, ub * f);
-            }
-        }
-        if small {
-            return None;
-        }
-        let m = self.coef.len() as i64;
-        let (mut ca, mut cb) = (m - da as i64, m - db as i64);
-        if self.kappa > 0.0 {
-            let (fa, fb) = (qa - self.kappa * ua, qb - self.kappa * ub);
-            if fa == 0.0 || fb == 0.0 || !(fa.is_finite() && fb.is_finite()) {
-                return None;
-            }
-            ca -= sign_differs(fa, qa) as i64;
-            cb -= sign_differs(fb, qb) as i64;
-        }
-        Some((ca, cb))
+        (g.is_finite() && h.is_finite()).then_some((Eval { count, g, h }, ca, cb))
     }
 }
