@@ -189,3 +189,13 @@ def test_longer_chain_with_weights_and_bounds_certified():
     d = cs.optimize_stiffness(L, 2.0, weights=w, bounds=(lo, hi))
     check_design(d, L, 2.0, w, lo=lo, hi=hi)
     assert d.cost >= free.cost * (1 - 1e-9)
+
+
+def test_certificate_spans_the_coalesced_eigenspace():
+    # two coalesced modes at the optimum: the dual matrix on their span is not diagonal in the
+    # computed basis, so the cuts include combinations of the pair (gap 2e-7 without them)
+    d = cs.optimize_stiffness([1, 2, 1], 2.0, weights=[1, 1, 2], bounds=(0, 10))
+    check_design(d, np.array([1.0, 2.0, 1.0]), 2.0, w=[1, 1, 2], lo=0, hi=10)
+    assert len(d.active_modes) == 2 and d.duality_gap < 1e-9
+    assert d.stiffness[1] < 1e-8 * d.stiffness.max()  # the middle joint at its lower bound
+    assert d.mode_weights.sum() * d.target_force == pytest.approx(d.lower_bound, rel=1e-6)

@@ -449,10 +449,25 @@ def optimize_stiffness(
     chain = Chain(Ln, x)
     count = min(n - 1, 8)
     modes = buckling_modes(chain, method="banded", count=count).modes
-    cuts = [_mode_cut(Ln, np.asarray(m.angles)) for m in modes]
-    lb, cw = _dual_bound(scipy, np.array(cuts), w, xlo, xhi)
-    active = tuple(m for m, c in zip(modes, cw) if c > 1e-9 * max(cw.max(), 1e-300))
-    weights_active = np.array([c for c in cw if c > 1e-9 * max(cw.max(), 1e-300)])
+    Q = np.array([np.asarray(m.angles, dtype=float) for m in modes])
+    # cuts from the modes and, within the cluster of (nearly) coalesced lowest loads, from
+    # combinations of pairs of them: the dual matrix on a multiple eigenspace is a PSD matrix
+    # in the span, not only a weighting of the computed basis
+    cluster = [i for i, m in enumerate(modes) if m.load <= modes[0].load * (1 + 1e-3)]
+    coef = [np.eye(len(modes))[i] for i in range(len(modes))]
+    for a in range(len(cluster)):
+        for b in range(a + 1, len(cluster)):
+            for phi in np.linspace(0.0, np.pi, 8, endpoint=False)[1:]:
+                c = np.zeros(len(modes))
+                c[cluster[a]], c[cluster[b]] = math.cos(phi), math.sin(phi)
+                coef.append(c)
+    A = np.array(coef)
+    cuts = np.array([_mode_cut(Ln, q) for q in A @ Q])
+    lb, cw = _dual_bound(scipy, cuts, w, xlo, xhi)
+    per_mode = (A * A).T @ cw  # each cut's weight shared among its modes by c_i^2
+    big_w = 1e-9 * max(float(per_mode.max()), 1e-300)
+    active = tuple(m for m, c in zip(modes, per_mode) if c > big_w)
+    weights_active = np.array([c for c in per_mode if c > big_w])
     gap = max(0.0, (cost - lb) / cost) if cost > 0 else 0.0
     # back to physical units: stiffness ks x, loads F x (modes are scale-free in k only)
     scale_modes = tuple(_rescale_mode(m, F, L, x * ks) for m in active)
