@@ -102,18 +102,28 @@ impl Tri {
         sub: impl Fn(usize) -> f64,
         sup: impl Fn(usize) -> f64,
     ) -> bool {
-        for v in [
-            &mut self.l,
-            &mut self.u0,
-            &mut self.u1,
-            &mut self.u2,
-            &mut self.low,
-        ] {
-            v.clear();
-            v.resize(m, 0.0);
+        if self.u0.len() != m {
+            for v in [
+                &mut self.l,
+                &mut self.u0,
+                &mut self.u1,
+                &mut self.u2,
+                &mut self.low,
+            ] {
+                v.resize(m, 0.0);
+            }
+            self.swap.resize(m, false);
         }
-        self.swap.clear();
-        self.swap.resize(m, false);
+        // every entry is written below except these (a row of short chains reuses the
+        // buffers without clearing them)
+        self.u2.iter_mut().for_each(|v| *v = 0.0);
+        self.swap.iter_mut().for_each(|v| *v = false);
+        if let Some(v) = self.u1.last_mut() {
+            *v = 0.0;
+        }
+        if let Some(v) = self.low.last_mut() {
+            *v = 0.0;
+        }
         let mut scale = 0.0f64;
         for i in 0..m {
             self.u0[i] = diag(i);
@@ -731,7 +741,14 @@ mod tests {
             let m = &want.modes[0];
             assert_eq!(load[0], want.critical_force);
             fast_rows += usize::from(fast);
-            assert_eq!(q, m.angles, "n = {n}, k = {k:?}");
+            if k[0] == 0.0 || !fast {
+                // inverse iteration (or the general path) step for step
+                assert_eq!(q, m.angles, "n = {n}, k = {k:?}");
+            } else {
+                // the null vector of the elastic-base form: the same unit vector to rounding
+                let d = q.iter().zip(&m.angles).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                assert!(d < 1e-10, "n = {n}, k = {k:?}: {d}");
+            }
             assert_eq!(sg, m.signs.as_bytes());
             assert_eq!(
                 (lab[0], hw[0] as usize),
