@@ -746,7 +746,11 @@ mod tests {
                 assert_eq!(q, m.angles, "n = {n}, k = {k:?}");
             } else {
                 // the null vector of the elastic-base form: the same unit vector to rounding
-                let d = q.iter().zip(&m.angles).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let d = q
+                    .iter()
+                    .zip(&m.angles)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
                 assert!(d < 1e-10, "n = {n}, k = {k:?}: {d}");
             }
             assert_eq!(sg, m.signs.as_bytes());
