@@ -7,9 +7,11 @@
 //!
 //! - the coefficients `(ea, eb, t)` are computed by the same operations as
 //!   [`super::bidiagonal::Tgk::setup`] (the total length, which `t` needs, is the last of the
-//!   suffix sums plus `L_1`, so no pass sums the lengths first) and divided by a power of two
-//!   `sigma` above every load (exact), folded into the first sweep (at `s = 0`), so every
-//!   coefficient is `<= 1` and the state grows at most threefold per link;
+//!   suffix sums plus `L_1`, so no pass sums the lengths first); the sweep at `s = 0` that
+//!   starts the iteration runs in the same pass, on the unscaled coefficients (its `F'/F` and
+//!   `(F'/F)'` are then multiplied by `sigma` and `sigma^2`: exact), and the next sweep divides
+//!   the coefficients by the power of two `sigma` above every load (exact) as it reads them,
+//!   so every coefficient is `<= 1` and the state grows at most threefold per link;
 //! - hence the overflow check (and the power-of-two renormalisation) runs once every
 //!   [`CHECK_EVERY`] links instead of on every link;
 //! - no zero-pivot substitution: a pivot below `2^-600` in magnitude (after which a
@@ -90,6 +92,9 @@ pub fn lowest_load(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>> {
 struct Sweep {
     coef: Vec<[f64; 3]>,
     kappa: f64,
+    /// `(1 / sigma, L_1 / total)` while `coef` still holds the unscaled `(ea, eb)` and the
+    /// suffix sums: the next sweep scales them as it reads them.
+    pending: Option<(f64, f64)>,
 }
 
 /// One evaluation: count, `F'/F` and `(F'/F)^2 - F''/F` at the scaled shift.
@@ -117,6 +122,13 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
     let mut suffix = 0.0;
     let mut inv_next = 1.0 / lengths[n - 1];
     let (mut prev_ea, mut gmax) = (0.0f64, 0.0f64);
+    // the s = 0 sweep rides along on the unscaled coefficients (with the suffix sums for
+    // `t`: the factor `L_1 / total` is applied at the end); only the start of the iteration
+    // depends on it. Zero pivots are substituted as in the banded solver, and the state is
+    // renormalised on every link (unscaled coefficients may be far from 1).
+    let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
+    let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
     for c in (0..n - 1).rev() {
         let k = stiffness[c + 1];
         let inv = 1.0 / lengths[c];
@@ -128,6 +140,32 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
         gmax = gmax.max((ea + eb).max(ea + prev_ea));
         prev_ea = eb;
         inv_next = inv;
+        let t = suffix;
+        let mut en = -ea * e;
+        if en == 0.0 {
+            en = q * TINY_REL;
+        }
+        let mut qn = en - eb * q;
+        if qn == 0.0 {
+            qn = en * TINY_REL;
+        }
+        let den = q - ea * de;
+        let dqn = den - eb * dq;
+        let d2en = 2.0 * dq - ea * d2e;
+        let d2qn = d2en - eb * d2q;
+        u = t * q - ea * u;
+        du = t * dq - ea * du;
+        d2u = t * d2q - ea * d2u;
+        (q, e, dq, de, d2q, d2e) = (qn, en, dqn, den, d2qn, d2en);
+        let mx = q.abs().max(e.abs());
+        if !(mx < BIG && mx > SMALL) {
+            if !mx.is_finite() {
+                return Ok(None);
+            }
+            let f = pow2_inv(mx);
+            (q, e, dq, de, d2q, d2e) = (q * f, e * f, dq * f, de * f, d2q * f, d2e * f);
+            (u, du, d2u) = (u * f, du * f, d2u * f);
+        }
     }
     gmax = gmax.max(prev_ea);
     let total = if elastic { suffix + lengths[0] } else { 1.0 };
@@ -142,15 +180,28 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
         return Ok(None);
     }
     // sigma = 2^(e+1) > upper
-    let e = ((upper.to_bits() >> 52) & 0x7ff).clamp(1, 2045);
+    let ex = ((upper.to_bits() >> 52) & 0x7ff).clamp(1, 2045);
     let (sigma, inv_sigma) = (
-        f64::from_bits((e + 1) << 52),
-        f64::from_bits((2045 - e) << 52),
+        f64::from_bits((ex + 1) << 52),
+        f64::from_bits((2045 - ex) << 52),
     );
-    let mut sw = Sweep { coef, kappa };
-    // the first sweep, at s = 0, scales the coefficients as it goes
-    let Some(ev) = sw.eval_at_zero(inv_sigma, scale) else {
-        return Ok(None);
+    // F, F', F'' at 0 in the scaled shift x = s / sigma: F'/F and (F'/F)' scale by sigma
+    // and sigma^2 (exact)
+    let ev = {
+        let kk = kappa * scale;
+        let (f, f1, f2) = (q - kk * u, dq - kk * du, d2q - kk * d2u);
+        let g = f1 / f;
+        let h = g * g - f2 / f;
+        let (g, h) = (g * sigma, h * (sigma * sigma));
+        if !(g.is_finite() && h.is_finite()) {
+            return Ok(None);
+        }
+        Eval { count: 0, g, h }
+    };
+    let mut sw = Sweep {
+        coef,
+        kappa,
+        pending: Some((inv_sigma, scale)),
     };
     let deg = m as f64;
     let laguerre = |ev: &Eval, x: f64, right: bool| -> f64 {
@@ -227,65 +278,38 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
 }
 
 impl Sweep {
-    /// `F'/F` and `(F'/F)^2 - F''/F` at `s = 0`, scaling the coefficients by `inv_sigma` (and
-    /// the suffix sums by `scale` into `t`) on the way (zero pivots substituted as in the
-    /// banded solver: only the start depends on this sweep).
-    fn eval_at_zero(&mut self, inv_sigma: f64, scale: f64) -> Option<Eval> {
-        let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
-        let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
-        let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
-        for c in self.coef.iter_mut() {
-            let [ea, eb, t] = [c[0] * inv_sigma, c[1] * inv_sigma, scale * c[2] * inv_sigma];
-            *c = [ea, eb, t];
-            let mut en = -ea * e;
-            if en == 0.0 {
-                en = q * TINY_REL;
-            }
-            let mut qn = en - eb * q;
-            if qn == 0.0 {
-                qn = en * TINY_REL;
-            }
-            let den = q - ea * de;
-            let dqn = den - eb * dq;
-            let d2en = 2.0 * dq - ea * d2e;
-            let d2qn = d2en - eb * d2q;
-            u = t * q - ea * u;
-            du = t * dq - ea * du;
-            d2u = t * d2q - ea * d2u;
-            (q, e, dq, de, d2q, d2e) = (qn, en, dqn, den, d2qn, d2en);
-            let mx = q.abs().max(e.abs());
-            if !(mx < BIG && mx > SMALL) {
-                if !mx.is_finite() {
-                    return None;
-                }
-                let f = pow2_inv(mx);
-                (q, e, dq, de, d2q, d2e) = (q * f, e * f, dq * f, de * f, d2q * f, d2e * f);
-                (u, du, d2u) = (u * f, du * f, d2u * f);
-            }
-        }
-        let k = self.kappa;
-        let (f, f1, f2) = (q - k * u, dq - k * du, d2q - k * d2u);
-        let g = f1 / f;
-        let h = g * g - f2 / f;
-        (g.is_finite() && h.is_finite()).then_some(Eval { count: 0, g, h })
-    }
-
     /// Count and logarithmic derivatives at the scaled shift `s` (lean; `None` on a flag).
-    fn eval(&self, s: f64) -> Option<Eval> {
+    fn eval(&mut self, s: f64) -> Option<Eval> {
         self.sweep::<false>(s, 0.0, 0.0).map(|r| r.0)
     }
 
     /// [`Sweep::eval`] at `s` and the Sturm counts at `a` and `b`, in one pass (three
     /// independent recursions side by side).
-    fn eval_count2(&self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
+    fn eval_count2(&mut self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
         self.sweep::<true>(s, a, b)
     }
 
     /// The sweep at `s` (count, `F`, `F'`, `F''`) and, with `COUNTS`, the counts at `a` and
     /// `b`. The updates are ordered so that each recursion's own dependency is one product
     /// and two sums per link (`de' = (q - ea de) + s dq`, ...), the rest off its path.
+    fn sweep<const COUNTS: bool>(&mut self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
+        match self.pending.take() {
+            Some((inv_sigma, scale)) => self.sweep_with::<COUNTS, true>(s, a, b, inv_sigma, scale),
+            None => self.sweep_with::<COUNTS, false>(s, a, b, 1.0, 1.0),
+        }
+    }
+
+    /// The sweep; with `RESCALE`, the coefficients are first scaled in place as they are
+    /// read (as `Tgk::setup` then over sigma: `t = (L_1 / total) suffix / sigma`).
     #[inline(always)]
-    fn sweep<const COUNTS: bool>(&self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
+    fn sweep_with<const COUNTS: bool, const RESCALE: bool>(
+        &mut self,
+        s: f64,
+        a: f64,
+        b: f64,
+        inv_sigma: f64,
+        scale: f64,
+    ) -> Option<(Eval, i64, i64)> {
         let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
         let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
         let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
@@ -294,8 +318,12 @@ impl Sweep {
         let mut diff = 0u64;
         let (mut da, mut db) = (0u64, 0u64);
         let mut small = false;
-        for block in self.coef.chunks(CHECK_EVERY) {
-            for &[ea, eb, t] in block {
+        for block in self.coef.chunks_mut(CHECK_EVERY) {
+            for c in block.iter_mut() {
+                if RESCALE {
+                    *c = [c[0] * inv_sigma, c[1] * inv_sigma, scale * c[2] * inv_sigma];
+                }
+                let [ea, eb, t] = *c;
                 let en = s * q - ea * e;
                 let qn = en - eb * q;
                 let den = (q - ea * de) + s * dq;
