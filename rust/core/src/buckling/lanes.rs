@@ -59,7 +59,7 @@ use crate::chain::MAGNITUDE_RANGE;
 pub const MAX_LINKS: usize = 16;
 
 /// Halley steps on the characteristic polynomial after Laguerre's step from 0.
-pub const POLY_STEPS: usize = 4;
+pub const POLY_STEPS: usize = 3;
 
 /// Halley steps on the bidiagonal sweep's evaluation after the Laguerre steps.
 pub const TGK_STEPS: usize = 2;
@@ -68,7 +68,8 @@ pub const TGK_STEPS: usize = 2;
 /// cubic: the error after it is far below an ulp).
 const STEP_TOL: f64 = 1e-9;
 
-/// Chains per block (one `[f64; W]` per quantity).
+/// Chains per block (one `[f64; W]` per quantity; sixteen with AVX-512 for the shortest
+/// chains). The lanes are independent, so the width changes no number.
 const LANES: usize = 8;
 /// Columns of the sweep at most.
 const MCOL: usize = MAX_LINKS - 1;
@@ -199,7 +200,7 @@ pub fn critical_forces_with(
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => unsafe { kernel_avx2(l, k, n, o, flags) },
-            _ => kernel(l, k, n, o, flags),
+            _ => kernel::<LANES>(l, k, n, o, flags),
         }
         for (r, slot) in o.iter_mut().enumerate() {
             if !flags[r] {
@@ -212,14 +213,23 @@ pub fn critical_forces_with(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn kernel_avx2(l: &[f64], k: &[f64], n: usize, out: &mut [f64], ok: &mut [bool]) {
-    kernel(l, k, n, out, ok)
+    kernel::<LANES>(l, k, n, out, ok)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn kernel_avx512(l: &[f64], k: &[f64], n: usize, out: &mut [f64], ok: &mut [bool]) {
-    kernel(l, k, n, out, ok)
+    // two vectors per quantity for short chains: two independent dependency chains hide the
+    // latency (longer chains need the registers)
+    if n <= WIDE_LINKS {
+        kernel::<{ 2 * LANES }>(l, k, n, out, ok)
+    } else {
+        kernel::<LANES>(l, k, n, out, ok)
+    }
 }
+
+/// Longest chain the AVX-512 kernel runs sixteen lanes at a time.
+const WIDE_LINKS: usize = 7;
 
 /// All rows, `W` at a time (the last block padded with a valid dummy chain).
 /// `|x| < 2^-600` or NaN: a pivot too small to trust its sign without substitution.
@@ -230,8 +240,13 @@ fn tiny(x: f64) -> bool {
 }
 
 #[inline(always)]
-fn kernel(lengths: &[f64], stiffness: &[f64], n: usize, out: &mut [f64], ok: &mut [bool]) {
-    const W: usize = LANES;
+fn kernel<const W: usize>(
+    lengths: &[f64],
+    stiffness: &[f64],
+    n: usize,
+    out: &mut [f64],
+    ok: &mut [bool],
+) {
     let rows = out.len();
     let mut l = [[1.0; W]; MAX_LINKS];
     let mut k = [[1.0; W]; MAX_LINKS];
