@@ -582,9 +582,16 @@ fn short_block<const W: usize>(b: &mut ShortBlock<W>, n: usize) {
             finite[j] &= u0[i][j].is_finite() && u1[i][j].is_finite() && u2[i][j].is_finite();
         }
     }
+    // reciprocal pivots: the back substitutions multiply (no division on their serial chain)
+    let mut r0 = [[0.0f64; W]; MAXM];
+    for i in 0..m {
+        for j in 0..W {
+            r0[i][j] = 1.0 / u0[i][j];
+        }
+    }
     let fac = Tridiag {
         lo: &lo,
-        u0: &u0,
+        u0: &r0,
         u1: &u1,
         u2: &u2,
         swap: &swap,
@@ -662,7 +669,9 @@ fn short_block<const W: usize>(b: &mut ShortBlock<W>, n: usize) {
     let mut s0 = [0.0; W];
     let mut prev = [0.0; W];
     let mut num = [0.0; W];
+    let mut rden = [0.0; W];
     for j in 0..W {
+        rden[j] = 1.0 / den[j];
         fy[j] = k[0][j] * theta[0][j] / total[j];
         s0[j] = total[j];
     }
@@ -681,8 +690,8 @@ fn short_block<const W: usize>(b: &mut ShortBlock<W>, n: usize) {
                 diff
             };
             num[j] += kk * q * q;
-            b.dk[i][j] = q * q / den[j];
-            b.dl[i][j] = -(load[j] * t * t + 2.0 * fy[j] * t) / den[j];
+            b.dk[i][j] = q * q * rden[j];
+            b.dl[i][j] = -(load[j] * t * t + 2.0 * fy[j] * t) * rden[j];
             s0[j] -= l[i][j];
             prev[j] = t;
         }
@@ -698,7 +707,8 @@ fn short_block<const W: usize>(b: &mut ShortBlock<W>, n: usize) {
     b.status = status;
 }
 
-/// The LU factors of [`short_block`]'s tridiagonal, lane by lane.
+/// The LU factors of [`short_block`]'s tridiagonal, lane by lane (`u0` holds the reciprocal
+/// pivots).
 struct Tridiag<'a, const W: usize> {
     lo: &'a [[f64; W]; MAXM],
     u0: &'a [[f64; W]; MAXM],
@@ -732,7 +742,7 @@ impl<const W: usize> Tridiag<'_, W> {
                 if i + 2 < m {
                     v -= self.u2[i][j] * x[i + 2][j];
                 }
-                x[i][j] = v / self.u0[i][j];
+                x[i][j] = v * self.u0[i][j];
             }
         }
     }
