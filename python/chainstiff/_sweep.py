@@ -113,6 +113,18 @@ def record_lines(path: str, chunk: int = 1 << 24) -> np.ndarray:
             raw = fh.read(chunk)
             if not raw:
                 break
+            if (parity == 0 and not pending_cr and 34 not in raw and 13 not in raw
+                    and b"\n\n" not in raw and not (raw[:1] == b"\n" and (offset == 0 or last == 10))):
+                # no quote, no carriage return, no blank line: every newline ends a record
+                # of one line (byte scans only; the general rule below gives the same)
+                k = raw.count(b"\n")
+                if k:
+                    parts.append(np.concatenate([[carry_line], np.arange(n_nl + 2, n_nl + k + 1)]))
+                    carry_end, carry_line = offset + raw.rfind(b"\n"), n_nl + k + 1
+                n_nl += k
+                last = raw[-1]
+                offset += len(raw)
+                continue
             b = np.frombuffer(raw, dtype=np.uint8)
             if pending_cr and b[0] != 10:
                 _lone_cr(path, n_nl)
