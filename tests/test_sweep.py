@@ -212,3 +212,40 @@ def test_lone_carriage_returns_are_a_clear_error(tmp_path):
     p.write_bytes(b"L1,L2,k1,k2\r1,1,0,1\r")
     assert main(["sweep", str(p), "--no-progress", "--out", str(tmp_path / "o.csv")]) == 2
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_record_lines_by_byte_counts_equal_the_general_rule(tmp_path):
+    # blocks without quotes, carriage returns or blank lines take a byte-count path; blank
+    # lines, a leading blank line, quoted line breaks and CRLF take the general rule; every
+    # split of the file into blocks gives the reader's record lines
+    import random
+
+    from chainstiff._sweep import record_lines
+
+    rng = random.Random(5)
+    for trial in range(200):
+        lines = ["a,b"]
+        for i in range(rng.randint(0, 25)):
+            r = rng.random()
+            lines.append("" if r < 0.1 else f'"x\ny",{i}' if r < 0.15 else f"{i},{2 * i}")
+        eol = "\r\n" if trial % 5 == 0 else "\n"
+        text = eol.join(lines) + (eol if rng.random() < 0.7 else "")
+        if rng.random() < 0.2:
+            text = eol + text
+        path = tmp_path / f"t{trial}.csv"
+        path.write_bytes(text.encode())
+        # the reference: physical line where each non-empty record starts
+        want, line, i = [], 1, 0
+        while i < len(text):
+            start, quoted = line, False
+            j = i
+            while j < len(text) and (quoted or text[j] != "\n"):
+                quoted ^= text[j] == '"'
+                line += text[j] == "\n"
+                j += 1
+            if text[i:j].rstrip("\r") != "":
+                want.append(start)
+            line += 1
+            i = j + 1
+        for chunk in (1, 2, 3, 7, 1 << 20):
+            assert list(record_lines(str(path), chunk)) == want, (trial, chunk, text)
