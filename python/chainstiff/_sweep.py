@@ -346,8 +346,12 @@ def solve_block(L: np.ndarray, K: np.ndarray, n: np.ndarray, errors: dict, count
     bad = np.zeros(g, dtype=bool)
     if errors:
         bad[list(errors)] = True
-    for nn in np.unique(n[~bad]):
-        rows = np.flatnonzero((n == nn) & ~bad)
+    good = n[~bad]
+    lengths = [int(good[0])] if len(good) and (good == good[0]).all() else np.unique(good)
+    for nn in lengths:
+        # every row of the block at once (the common case) without gathering copies
+        whole = len(good) == g and len(lengths) == 1
+        rows: Any = slice(None) if whole else np.flatnonzero((n == nn) & ~bad)
         nn = int(nn)
         c = min(count, nn - 1)
         r = _core.buckling_loads(np.ascontiguousarray(L[rows, :nn]), np.ascontiguousarray(K[rows, :nn]),
@@ -360,7 +364,7 @@ def solve_block(L: np.ndarray, K: np.ndarray, n: np.ndarray, errors: dict, count
             if q is not None:
                 q[rows, :nn] = r[4]
         for local, msg in r[5]:
-            i = int(rows[local])
+            i = int(local) if whole else int(rows[local])
             m = _CORE_INDEX.search(msg)
             if m and not listed:
                 col = (lcols if m.group(1) == "lengths" else kcols)[int(m.group(2))]
