@@ -159,6 +159,10 @@ _LONG_CALLS = {
         "c = cs.Chain.uniform(10**5)",
         "cs.buckling_modes(c, count=1000)",
     ),
+    "buckling_modes(uniform(8000)), every mode": (
+        "c = cs.Chain.uniform(8000)",
+        "cs.buckling_modes(c)",
+    ),
     "critical_forces(20 x 500000 x 50)": (
         "L = np.ones((500_000, 50))",
         "for _ in range(20): cs.critical_forces(L, L)",
