@@ -199,3 +199,8 @@ def test_certificate_spans_the_coalesced_eigenspace():
     assert len(d.active_modes) == 2 and d.duality_gap < 1e-9
     assert d.stiffness[1] < 1e-8 * d.stiffness.max()  # the middle joint at its lower bound
     assert d.mode_weights.sum() * d.target_force == pytest.approx(d.lower_bound, rel=1e-6)
+
+
+def test_non_convergence_is_reported():
+    with pytest.raises(cs.ConvergenceError, match="max_iter=20"):
+        cs.optimize_stiffness(np.ones(200), 1.0, max_iter=20)

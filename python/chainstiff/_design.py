@@ -19,7 +19,7 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from . import _core
-from ._core import Chain, InvalidInputError
+from ._core import Chain, ConvergenceError, InvalidInputError
 
 __all__ = ["NonDifferentiableWarning", "Gradient", "BatchGradient", "OptimalDesign", "optimize_stiffness"]
 
@@ -360,6 +360,9 @@ def optimize_stiffness(
     ------
     InvalidInputError
         For bad input, or when no design within the bounds reaches ``target_force``.
+    ConvergenceError
+        When the barrier method used all ``max_iter`` Newton steps and the certified duality
+        gap is still above ``100 * tol`` (the design found is not reported as optimal).
     ImportError
         Without SciPy (``pip install 'chainstiff[design]'``).
 
@@ -469,6 +472,12 @@ def optimize_stiffness(
     active = tuple(m for m, c in zip(modes, per_mode) if c > big_w)
     weights_active = np.array([c for c in per_mode if c > big_w])
     gap = max(0.0, (cost - lb) / cost) if cost > 0 else 0.0
+    if iterations >= max_iter and gap > 100 * tol:
+        raise ConvergenceError(
+            f"optimize_stiffness: the barrier method used all max_iter={max_iter} Newton steps and "
+            f"its design is certified only within a duality gap of {gap:.2e} (tol {tol:g}); "
+            "raise max_iter"
+        )
     # back to physical units: stiffness ks x, loads F x (modes are scale-free in k only)
     scale_modes = tuple(_rescale_mode(m, F, L, x * ks) for m in active)
     return OptimalDesign(
