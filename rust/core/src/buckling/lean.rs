@@ -9,9 +9,10 @@
 //!   [`super::bidiagonal::Tgk::setup`] (the total length, which `t` needs, is the last of the
 //!   suffix sums plus `L_1`, so no pass sums the lengths first); the sweep at `s = 0` that
 //!   starts the iteration runs in the same pass, on the unscaled coefficients (its `F'/F` and
-//!   `(F'/F)'` are then multiplied by `sigma` and `sigma^2`: exact), and the next sweep divides
-//!   the coefficients by the power of two `sigma` above every load (exact) as it reads them,
-//!   so every coefficient is `<= 1` and the state grows at most threefold per link;
+//!   `(F'/F)'` are then multiplied by `sigma` and `sigma^2`: exact), and every later sweep
+//!   divides the stored coefficients by the power of two `sigma` above every load (exact) as
+//!   it reads them (three products, off the recursion's path, cost less than writing them
+//!   back), so every coefficient is `<= 1` and the state grows at most threefold per link;
 //! - hence the overflow check (and the power-of-two renormalisation) runs once every
 //!   [`CHECK_EVERY`] links instead of on every link;
 //! - no zero-pivot substitution: a pivot below `2^-600` in magnitude (after which a
@@ -88,13 +89,13 @@ pub fn lowest_load(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>> {
     }
 }
 
-/// The chain's sweep coefficients, scaled by `1/sigma`, and `kappa` (`k_1 / L_1^2`).
+/// The chain's unscaled sweep coefficients `(ea, eb, suffix sum)`, the factors that scale
+/// them (`1 / sigma`, `L_1 / total`) and `kappa` (`k_1 / L_1^2`).
 struct Sweep {
     coef: Vec<[f64; 3]>,
     kappa: f64,
-    /// `(1 / sigma, L_1 / total)` while `coef` still holds the unscaled `(ea, eb)` and the
-    /// suffix sums: the next sweep scales them as it reads them.
-    pending: Option<(f64, f64)>,
+    inv_sigma: f64,
+    scale: f64,
 }
 
 /// One evaluation: count, `F'/F` and `(F'/F)^2 - F''/F` at the scaled shift.
@@ -198,10 +199,11 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
         }
         Eval { count: 0, g, h }
     };
-    let mut sw = Sweep {
+    let sw = Sweep {
         coef,
         kappa,
-        pending: Some((inv_sigma, scale)),
+        inv_sigma,
+        scale,
     };
     let deg = m as f64;
     let laguerre = |ev: &Eval, x: f64, right: bool| -> f64 {
@@ -279,37 +281,24 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
 
 impl Sweep {
     /// Count and logarithmic derivatives at the scaled shift `s` (lean; `None` on a flag).
-    fn eval(&mut self, s: f64) -> Option<Eval> {
+    #[inline(always)]
+    fn eval(&self, s: f64) -> Option<Eval> {
         self.sweep::<false>(s, 0.0, 0.0).map(|r| r.0)
     }
 
     /// [`Sweep::eval`] at `s` and the Sturm counts at `a` and `b`, in one pass (three
     /// independent recursions side by side).
-    fn eval_count2(&mut self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
+    #[inline(always)]
+    fn eval_count2(&self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
         self.sweep::<true>(s, a, b)
     }
 
     /// The sweep at `s` (count, `F`, `F'`, `F''`) and, with `COUNTS`, the counts at `a` and
     /// `b`. The updates are ordered so that each recursion's own dependency is one product
     /// and two sums per link (`de' = (q - ea de) + s dq`, ...), the rest off its path.
-    fn sweep<const COUNTS: bool>(&mut self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
-        match self.pending.take() {
-            Some((inv_sigma, scale)) => self.sweep_with::<COUNTS, true>(s, a, b, inv_sigma, scale),
-            None => self.sweep_with::<COUNTS, false>(s, a, b, 1.0, 1.0),
-        }
-    }
-
-    /// The sweep; with `RESCALE`, the coefficients are first scaled in place as they are
-    /// read (as `Tgk::setup` then over sigma: `t = (L_1 / total) suffix / sigma`).
     #[inline(always)]
-    fn sweep_with<const COUNTS: bool, const RESCALE: bool>(
-        &mut self,
-        s: f64,
-        a: f64,
-        b: f64,
-        inv_sigma: f64,
-        scale: f64,
-    ) -> Option<(Eval, i64, i64)> {
+    fn sweep<const COUNTS: bool>(&self, s: f64, a: f64, b: f64) -> Option<(Eval, i64, i64)> {
+        let (inv_sigma, scale) = (self.inv_sigma, self.scale);
         let (mut q, mut e, mut u) = (1.0f64, 1.0f64, 0.0f64);
         let (mut dq, mut de, mut du) = (0.0f64, 0.0f64, 0.0f64);
         let (mut d2q, mut d2e, mut d2u) = (0.0f64, 0.0f64, 0.0f64);
@@ -318,12 +307,12 @@ impl Sweep {
         let mut diff = 0u64;
         let (mut da, mut db) = (0u64, 0u64);
         let mut small = false;
-        for block in self.coef.chunks_mut(CHECK_EVERY) {
-            for c in block.iter_mut() {
-                if RESCALE {
-                    *c = [c[0] * inv_sigma, c[1] * inv_sigma, scale * c[2] * inv_sigma];
-                }
-                let [ea, eb, t] = *c;
+        for block in self.coef.chunks(CHECK_EVERY) {
+            for c in block {
+                // as `Tgk::setup` then over sigma: t = (L_1 / total) suffix / sigma (the
+                // stored coefficients stay unscaled: scaling as they are read costs less than
+                // writing them back)
+                let (ea, eb, t) = (c[0] * inv_sigma, c[1] * inv_sigma, scale * c[2] * inv_sigma);
                 let en = s * q - ea * e;
                 let qn = en - eb * q;
                 let den = (q - ea * de) + s * dq;
