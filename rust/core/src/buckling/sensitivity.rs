@@ -607,44 +607,78 @@ fn short_block<const W: usize>(b: &mut ShortBlock<W>, n: usize) {
         }
     }
     fac.solve(&mut w);
-    // start: the bump s (S - s), then two steps of inverse iteration
+    // start: with an elastic base the mode itself, w = M^-1 t (`(M + kappa t e_1^T) y = 0`
+    // gives `y ∝ M^-1 t`), refined by inverse iteration; with a passive base the bump
+    // s (S - s). A lane's steps never depend on the other lanes.
     let mut x = [[0.0f64; W]; MAXM];
     let mut s = [0.0f64; W];
+    let mut wmax = [0.0f64; W];
+    for row in w.iter().take(m) {
+        for j in 0..W {
+            wmax[j] = wmax[j].max(row[j].abs());
+        }
+    }
+    let mut elastic = [false; W];
+    for j in 0..W {
+        elastic[j] = kappa[j] > 0.0;
+        if elastic[j] && !(wmax[j] > 0.0 && wmax[j].is_finite()) {
+            finite[j] = false;
+        }
+    }
     for i in 0..m {
         for j in 0..W {
             s[j] += l[i][j];
-            x[i][j] = s[j] * (total[j] - s[j]) / (total[j] * total[j]);
+            let bump = s[j] * (total[j] - s[j]) / (total[j] * total[j]);
+            x[i][j] = if elastic[j] { w[i][j] / wmax[j] } else { bump };
         }
     }
-    for _ in 0..2 {
-        fac.solve(&mut x);
+    // one refining step where every joint is elastic, two from the bump's start otherwise
+    // (a passive interior joint makes M^-1 t less accurate)
+    let mut one_step = elastic;
+    for row in k.iter().take(n).skip(1) {
+        for j in 0..W {
+            one_step[j] &= row[j] > 0.0;
+        }
+    }
+    let any_passive = one_step.iter().any(|&e| !e);
+    for pass in 0..2 {
+        if pass == 1 && !any_passive {
+            break;
+        }
+        let mut y = x;
+        fac.solve(&mut y);
         let mut d = [0.0; W];
         let mut c = [0.0; W];
         for j in 0..W {
             d[j] = 1.0 + kappa[j] * w[0][j];
-            c[j] = kappa[j] * x[0][j];
+            c[j] = kappa[j] * y[0][j];
         }
         let mut mx = [0.0f64; W];
         for i in 0..m {
             for j in 0..W {
-                let v = if kappa[j] > 0.0 {
-                    d[j] * x[i][j] - c[j] * w[i][j]
+                let v = if elastic[j] {
+                    d[j] * y[i][j] - c[j] * w[i][j]
                 } else {
-                    x[i][j]
+                    y[i][j]
                 };
-                x[i][j] = v;
+                y[i][j] = v;
                 mx[j] = mx[j].max(v.abs());
             }
         }
+        let mut take = [false; W];
         for j in 0..W {
-            if !(mx[j] > 0.0 && mx[j].is_finite()) {
+            take[j] = pass == 0 || !one_step[j];
+            if take[j] && !(mx[j] > 0.0 && mx[j].is_finite()) {
                 finite[j] = false;
+            }
+            if !(mx[j] > 0.0 && mx[j].is_finite()) {
                 mx[j] = 1.0;
             }
         }
-        for row in x.iter_mut().take(m) {
+        for i in 0..m {
             for j in 0..W {
-                row[j] /= mx[j];
+                let v = y[i][j] / mx[j];
+                x[i][j] = if take[j] { v } else { x[i][j] };
             }
         }
     }
