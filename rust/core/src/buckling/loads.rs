@@ -220,7 +220,6 @@ struct FirstShape {
     t0: Vec<f64>,
     t1: Vec<f64>,
     m_lu: Tri,
-    t_lu: Tri,
     w: Vec<f64>,
     x: Vec<f64>,
     /// Joint angles of the mode (unit norm with `fy`).
@@ -290,11 +289,13 @@ impl FirstShape {
         self.w.clear();
         self.w.resize(m, 0.0);
         if kappa > 0.0 {
-            if !self.t_lu.factor(m, |i| t0[i], |i| t1[i], |i| t1[i]) {
-                return false;
+            // t = T^-1 e_1 up to a positive factor: t_i ∝ L_{i+1} + .. + L_{n-1} (0-based
+            // links; suffix sums, no solve)
+            let mut suffix = 0.0;
+            for i in (0..m).rev() {
+                suffix += lengths[i + 1];
+                self.w[i] = suffix;
             }
-            self.w[0] = 1.0;
-            self.t_lu.solve(&mut self.w);
             self.m_lu.solve(&mut self.w);
         }
         if kappa > 0.0 {
