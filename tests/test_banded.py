@@ -152,6 +152,20 @@ def test_long_chain_mode_shapes(n):
     assert [m.label for m in a.modes] == ["U", "ZU"]
 
 
+def test_near_mechanism_load_is_relatively_accurate():
+    # one passive joint and stiffnesses over eleven decades: the lowest load is 37 decades
+    # below the largest, and still a load (not a mechanism's zero), to the last digits
+    L = [1.16363428e-06, 5.39524538e+03, 8.05536156e-06, 5.55134088e-01, 3.00554514e-06,
+         3.33048086e+03, 1.95597944e-06]
+    k = [3.61835458e+05, 1.52605327e-02, 5.79258181e-02, 5.30427924e+03, 5.88047338e+00,
+         1.34945339e-06, 0.0]
+    exact = mp_loads(L, k, 6)
+    b = cs.buckling_modes(cs.Chain(L, k))
+    assert 0.0 < exact[0] < 1e-30 * exact[-1]
+    for m, e in zip(b.modes, exact):
+        assert m.load == pytest.approx(e, rel=1e-13)
+
+
 def test_long_clamped_column_mode():
     # elastic (clamped-like) base: k_1 = k makes joint 1 a spring to the ground; the limit is
     # the clamped-pinned column, (4.4934...)^2 EI / l^2 = 20.1907 EI / l^2
@@ -173,8 +187,10 @@ def test_every_banded_load_matches_mpmath_twelve_decades(Lk):
     b = cs.buckling_modes(c)
     assert len(b.modes) == len(L) - 1
     for m, e in zip(b.modes, exact):
-        if e == 0.0 or e < 1e-30 * max(exact):
-            assert m.load == 0.0
+        if e == 0.0:
+            assert m.load == 0.0  # a mechanism mode
         else:
-            assert m.load == pytest.approx(e, rel=1e-12, abs=0)
+            # relative accuracy down to the smallest loads (a near-mechanism's 2.4e-19 beside
+            # 3e11 included: 50 digits resolve it); below 1e-30 of the largest, absolute
+            assert m.load == pytest.approx(e, rel=1e-12, abs=1e-30 * max(exact))
     assert b.critical_force == cs.critical_force(c)
