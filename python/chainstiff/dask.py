@@ -75,10 +75,13 @@ def critical_forces(lengths: Any, stiffness: Any, threads: Optional[int] = 1,
     L, K = _as_pair(lengths, stiffness)
 
     def block(lb: np.ndarray, kb: np.ndarray, block_info: Any = None) -> np.ndarray:
-        return _critical_forces(lb, kb, threads=threads, on_invalid=on_invalid,
-                                row_offset=_first_row(block_info))
+        f = _critical_forces(lb, kb, threads=threads, on_invalid=on_invalid,
+                             row_offset=_first_row(block_info))
+        return f[:, None]
 
-    out = da.map_blocks(block, L, K, drop_axis=1, dtype=np.float64, chunks=(L.chunks[0],))
+    # a (B, 1) result then a column view: dropping the link axis instead (drop_axis=1) makes
+    # dask concatenate every input block first, a copy of all the input
+    out = da.map_blocks(block, L, K, dtype=np.float64, chunks=(L.chunks[0], (1,)))[:, 0]
     if index_of is not None:
         return _to_series(out, index_of)
     return out
