@@ -149,14 +149,29 @@ pub(crate) fn make_mode(
     load: f64,
     stable: bool,
 ) -> Mode {
-    let mut fy = fy.unwrap_or_else(|| pencil::transverse_reaction(lengths, stiffness, &q, load));
-    // the sum of squares and the largest entry in one pass (each in the order of a plain
-    // sum and fold)
-    let (mut sq, mut qmax) = (0.0f64, 0.0f64);
-    for &v in &q {
+    // One pass: the transverse reaction's least-squares terms (as
+    // `pencil::transverse_reaction`), the sum of squares, the largest entry and the energy
+    // factor's two sums (eq. 39 is scale-free, so it is formed before the scaling).
+    let want_fy = fy.is_none();
+    let (mut s0, mut yy, mut theta) = (lengths.iter().sum::<f64>(), 0.0f64, 0.0f64);
+    let (mut tn, mut td) = (0.0f64, 0.0f64);
+    let (mut sq, mut qmax, mut en, mut ed) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for ((&v, &l), &k) in q.iter().zip(lengths).zip(stiffness) {
+        if want_fy {
+            let r = k * v + load * yy;
+            tn += s0 * r;
+            td += s0 * s0;
+        }
+        theta += v;
+        yy += l * theta;
+        s0 -= l;
         sq += v * v;
         qmax = qmax.max(v.abs());
+        en += k * v * v;
+        ed += l * theta * theta;
     }
+    let mut fy = fy.unwrap_or(tn / td);
+    let energy_factor = if ed > 0.0 { en / ed } else { f64::NAN };
     let norm = (sq + fy * fy).sqrt();
     let first = q
         .iter()
@@ -166,7 +181,6 @@ pub(crate) fn make_mode(
     let s = if first < 0.0 { -1.0 } else { 1.0 } / if norm > 0.0 { norm } else { 1.0 };
     q.iter_mut().for_each(|v| *v *= s);
     fy *= s;
-    let energy_factor = pencil::energy_factor(lengths, stiffness, &q);
     let (half_waves, signs) = shape::mode_descriptors(lengths, &q);
     let label = shape::label(half_waves, &signs);
     Mode {
