@@ -562,7 +562,9 @@ pub fn analysis(
         .map(|g| (g, Vec::new()))
         .collect();
     let work = todo.len() * n;
-    for_chunks(&mut groups, 4, work, |_, part| {
+    // a few groups of a long chain: one task each, so that both cores get one
+    let per_task = if groups.len() < 16 { 1 } else { 4 };
+    for_chunks(&mut groups, per_task, work, |_, part| {
         cancel::check()?;
         let mut lanes = LaneShapes::new(n)?;
         for (group, modes) in part.iter_mut() {
