@@ -59,10 +59,10 @@ use crate::chain::MAGNITUDE_RANGE;
 pub const MAX_LINKS: usize = 16;
 
 /// Halley steps on the characteristic polynomial after Laguerre's step from 0.
-pub const POLY_STEPS: usize = 3;
+pub const POLY_STEPS: usize = 4;
 
 /// Halley steps on the bidiagonal sweep's evaluation after the Laguerre steps.
-pub const TGK_STEPS: usize = 2;
+pub const TGK_STEPS: usize = 1;
 
 /// Largest relative size of the last Halley step of a converged lane (the iteration is
 /// cubic: the error after it is far below an ulp).
