@@ -162,3 +162,38 @@ fn a_thread_pool_gives_the_same_modes() {
         }
     }
 }
+
+/// A mechanism asked for fewer loads than its zero loads: the zeros, no panic.
+#[test]
+fn fewer_loads_than_mechanism_zeros() {
+    let l = [1.0, 0.7, 1.3, 0.9, 1.1];
+    let k = [0.0, 1.0, 0.0, 2.0, 0.0]; // three passive joints: two zero loads
+    assert_eq!(spectrum::loads(&l, &k, Some(1)).unwrap(), vec![0.0]);
+    let a = spectrum::analysis(&l, &k, Some(1)).unwrap();
+    assert_eq!(a.modes.len(), 1);
+    assert_eq!(a.modes[0].load, 0.0);
+}
+
+/// Links over thirty decades: the link rotations cancel in the Rayleigh quotient evaluated
+/// from the joint angles, which is then known to its rounding bound only; the shapes are
+/// still the modes (each load certified), not an error.
+#[test]
+fn lengths_over_thirty_decades_give_their_modes() {
+    let cases: [(&[f64], &[f64]); 4] = [
+        (&[1e-30, 1.0], &[1.0, 1.0]),
+        (&[1e-27, 1.0, 1.0], &[1.0, 1.0, 1.0]),
+        (&[1.0, 1.0, 1.0, 1.0, 1.0, 1e30], &[1.0; 6]),
+        (&[1e-15, 1.0, 1.0, 1.0, 1.0, 1e15], &[1.0; 6]),
+    ];
+    for (l, k) in cases {
+        let a = spectrum::analysis(l, k, None).unwrap();
+        let want = Banded::new().loads(l, k, l.len() - 1).unwrap();
+        assert_eq!(a.modes.len(), l.len() - 1);
+        for (m, w) in a.modes.iter().zip(&want) {
+            assert!(rel(m.load, *w) < 1e-13, "{l:?}: {} vs {w}", m.load);
+            let nrm: f64 =
+                m.angles.iter().map(|v| v * v).sum::<f64>() + m.transverse_reaction.powi(2);
+            assert!((nrm.sqrt() - 1.0).abs() < 1e-12);
+        }
+    }
+}

@@ -18,7 +18,7 @@
 
 use rayon::prelude::*;
 
-use super::banded::{self, Banded};
+use super::banded::Banded;
 use super::batch::{OnInvalid, RowError};
 use super::lanes;
 use super::pencil::{energy_factor, joint_angles, transverse_reaction};
@@ -214,7 +214,7 @@ fn normalise(x: &mut [f64]) -> bool {
 /// vector, see [`FirstShape::compute`]); then `q = Dq y`, `(q, fy)` scaled to unit norm with the
 /// first non-zero angle positive, and the Rayleigh-quotient check (eq. 39 within `1e-6` of
 /// `P`). A row that fails any step (a zero load, a breakdown, the check) takes the general
-/// path, [`banded::analysis`], which then does exactly what a single call does.
+/// path, [`spectrum::analysis`], which then does exactly what a single call does.
 #[derive(Debug, Default)]
 struct FirstShape {
     t0: Vec<f64>,
@@ -385,7 +385,9 @@ fn first_at(ws: &mut Workspace, l: &[f64], k: &[f64], load: f64) -> Result<First
     if ws.first.compute(l, k, load) {
         return Ok(First::Fast);
     }
-    let a = banded::analysis(l, k, 1)?;
+    // the general path is the single call's own (twisted factorisation, inverse iteration
+    // as its fallback), so a row succeeds wherever `buckling_modes(.., count=1)` does
+    let a = spectrum::analysis(l, k, Some(1))?;
     Ok(a.modes
         .into_iter()
         .next()
@@ -738,12 +740,16 @@ mod tests {
                 angles: &mut q,
             };
             write_first(&mut f, 0, n, &ws.first, got);
-            let want = banded::analysis(l, k, 1).unwrap();
+            let want = crate::buckling::banded::analysis(l, k, 1).unwrap();
             let m = &want.modes[0];
             assert_eq!(load[0], want.critical_force);
             fast_rows += usize::from(fast);
-            if k[0] == 0.0 || !fast {
-                // inverse iteration (or the general path) step for step
+            if !fast {
+                // the general path is the single call's
+                let single = spectrum::analysis(l, k, Some(1)).unwrap();
+                assert_eq!(q, single.modes[0].angles, "n = {n}, k = {k:?}");
+            } else if k[0] == 0.0 {
+                // inverse iteration step for step
                 assert_eq!(q, m.angles, "n = {n}, k = {k:?}");
             } else {
                 // the null vector of the elastic-base form: the same unit vector to rounding

@@ -424,7 +424,11 @@ pub fn loads(lengths: &[f64], stiffness: &[f64], count: Option<usize>) -> Result
     // Certificate: exactly j loads below v_j (1 - delta) and j + 1 below v_j (1 + delta),
     // W / 2 loads (two shifts each) per multi-shift sweep.
     let half = multishift::W / 2;
-    let mut certified: Vec<(f64, bool)> = v[zeros..].iter().map(|&x| (x, false)).collect();
+    // (fewer loads asked for than the mechanism's zero loads: nothing to certify)
+    let mut certified: Vec<(f64, bool)> = v[zeros.min(v.len())..]
+        .iter()
+        .map(|&x| (x, false))
+        .collect();
     let work = certified.len() * n;
     for_chunks(&mut certified, half * 16, work, |start, part| {
         cancel::check()?;
@@ -557,10 +561,8 @@ pub fn analysis(
             todo.push((j, loads[j]));
         }
     }
-    let mut groups: Vec<LaneGroup<'_>> = todo
-        .chunks(multishift::W)
-        .map(|g| (g, Vec::new()))
-        .collect();
+    let per_group = if m > LANE_ROWS { 1 } else { multishift::W };
+    let mut groups: Vec<LaneGroup<'_>> = todo.chunks(per_group).map(|g| (g, Vec::new())).collect();
     let work = todo.len() * n;
     // a few groups of a long chain: one task each, so that both cores get one
     let per_task = if groups.len() < 16 { 1 } else { 4 };
@@ -625,7 +627,7 @@ pub fn analysis(
             if good {
                 sp.angles(lengths, &z, &mut q);
                 let rq = energy_factor(lengths, stiffness, &q);
-                good = (rq - load).abs() <= 1e-6 * load;
+                good = rq.is_finite() && is_mode(lengths, &q, rq, load);
             }
             if !good {
                 // inverse iteration, T-orthogonal to the shapes of this cluster
@@ -660,17 +662,40 @@ pub fn analysis(
     })
 }
 
-/// The mode of the joint angles `q` at `load`, or `None` when its Rayleigh quotient misses
-/// the load by more than `1e-6` relative (a shape that must be recomputed). The energy
-/// factor is reported as the certified load where the two agree to `1e-12`.
+/// Relative rounding bound of the Rayleigh quotient (eq. 39) evaluated from the joint
+/// angles `q`: the link rotations `theta_j = q_1 + .. + q_j` are sums that may cancel
+/// (links over many decades), each with an absolute error up to `j eps sum_{i<=j} |q_i|`, so
+/// `sum L theta^2` is known to `~ 4 n eps sum L (sum |q|)^2` only.
+fn rayleigh_slack(lengths: &[f64], q: &[f64]) -> f64 {
+    let (mut theta, mut abs) = (0.0f64, 0.0f64);
+    let (mut den, mut bound) = (0.0f64, 0.0f64);
+    for (&l, &v) in lengths.iter().zip(q) {
+        theta += v;
+        abs += v.abs();
+        den += l * theta * theta;
+        bound += l * abs * abs;
+    }
+    4.0 * q.len() as f64 * f64::EPSILON * bound / den
+}
+
+/// Whether the shape `q` is a mode at `load`: its Rayleigh quotient `rq` within `1e-6`
+/// relative of the load, or within the rounding bound of evaluating it from the angles.
+fn is_mode(lengths: &[f64], q: &[f64], rq: f64, load: f64) -> bool {
+    let miss = (rq - load).abs();
+    miss <= 1e-6 * load || miss <= rayleigh_slack(lengths, q) * load
+}
+
+/// The mode of the joint angles `q` at `load`, or `None` when it fails [`is_mode`] (a shape
+/// that must be recomputed). The energy factor is reported as the certified load where the
+/// evaluated quotient differs from it (by less than the check allows).
 fn checked_mode(lengths: &[f64], stiffness: &[f64], q: &[f64], load: f64) -> Result<Option<Mode>> {
     let n = lengths.len();
     let mut mode = make_mode(lengths, stiffness, alloc_copy(q, n)?, None, load, false);
-    let miss = (mode.energy_factor - load).abs();
-    if load > 0.0 && (miss.is_nan() || miss > 1e-6 * load) {
+    let rq = mode.energy_factor;
+    if load > 0.0 && !(rq.is_finite() && is_mode(lengths, &mode.angles, rq, load)) {
         return Ok(None);
     }
-    if miss > 1e-12 * load || !mode.energy_factor.is_finite() {
+    if (rq - load).abs() > 1e-12 * load || !rq.is_finite() {
         mode.energy_factor = load;
     }
     Ok(Some(mode))
@@ -679,9 +704,16 @@ fn checked_mode(lengths: &[f64], stiffness: &[f64], q: &[f64], load: f64) -> Res
 /// Up to [`multishift::W`] loads `(index, load)` and their modes.
 type LaneGroup<'a> = (&'a [(usize, f64)], Vec<Option<Mode>>);
 
+/// Longest bidiagonal whose shapes are computed [`multishift::W`] at a time: the lanes'
+/// work arrays take `5 W` doubles a row (`2^17` rows: 42 MB), and beyond that writing them
+/// costs more than the lanes save; longer chains (few modes, as a rule) take the one-shift
+/// factorisation load by load, each load its own task.
+const LANE_ROWS: usize = 1 << 17;
+
 /// Work arrays for the shapes of [`multishift::W`] loads at a time.
 struct LaneShapes {
     work: multishift::TwistedWork,
+    one: Option<Scratch>,
     z: Vec<f64>,
     q: Vec<f64>,
 }
@@ -689,9 +721,22 @@ struct LaneShapes {
 impl LaneShapes {
     fn new(n: usize) -> Result<Self> {
         let what = "the twisted factorisation";
+        let m = n - 1;
+        let lanes = if m > LANE_ROWS { 1 } else { multishift::W };
+        let one = if m > LANE_ROWS {
+            Some(Scratch {
+                lp: alloc::try_filled(what, n, m, 0.0)?,
+                um: alloc::try_filled(what, n, m, 0.0)?,
+                s: alloc::try_filled(what, n, m, 0.0)?,
+                p: alloc::try_filled(what, n, m, 0.0)?,
+            })
+        } else {
+            None
+        };
         Ok(LaneShapes {
             work: multishift::TwistedWork::default(),
-            z: alloc::try_filled(what, n, multishift::W * (n - 1), 0.0)?,
+            one,
+            z: alloc::try_filled(what, n, lanes * m, 0.0)?,
             q: alloc::try_filled(what, n, n, 0.0)?,
         })
     }
@@ -707,6 +752,17 @@ impl LaneShapes {
         out: &mut Vec<Option<Mode>>,
     ) -> Result<()> {
         let m = sp.n - 1;
+        if let Some(sc) = self.one.as_mut() {
+            for &(_, x) in group {
+                let mut mode = None;
+                if x > 0.0 && sp.twisted(x, &mut self.z, sc) {
+                    sp.angles(lengths, &self.z, &mut self.q);
+                    mode = checked_mode(lengths, stiffness, &self.q, x)?;
+                }
+                out.push(mode);
+            }
+            return Ok(());
+        }
         let mut lambda = [group[0].1; multishift::W];
         for (i, &(_, x)) in group.iter().enumerate() {
             lambda[i] = x;
