@@ -91,11 +91,14 @@ def test_banded_matches_dense_where_dense_is_accurate(Lk):
     d = cs.buckling_modes(c, method="dense")
     cnt = min(3, len(L) - 1)
     b = cs.buckling_modes(c, method="banded", count=cnt)
+    # a mechanism's pencil is singular: dense keeps its positive loads to ~1e-9 only (a
+    # 461-link mechanism's second load: 4e-10; banded agrees with 50 digits to 1e-16)
+    rel = 1e-8 if (np.asarray(k) == 0).sum() >= 2 else 1e-10
     for x, y in zip(b.modes, d.modes[:cnt]):
         if y.load == 0.0:
             assert x.load == 0.0
         else:
-            assert x.load == pytest.approx(y.load, rel=1e-10, abs=0)
+            assert x.load == pytest.approx(y.load, rel=rel, abs=0)
 
 
 

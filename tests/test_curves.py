@@ -183,7 +183,11 @@ def _random_chain(draw):
     k = [draw(st.floats(0.5, 2.0)) for _ in range(n)]
     if draw(st.booleans()):
         k[0] = 0.0
+    # an angle of 1e-50 beside 0.5 makes a chain straight to within rounding: whether it
+    # bifurcates or bends smoothly is then a matter of rounding, and the two implementations
+    # may take different branches from the start; such angles are drawn as exact zeros
     q0 = [draw(st.floats(-0.6, 0.6)) for _ in range(n)]
+    q0 = [v if abs(v) > 1e-6 else 0.0 for v in q0]
     return cs.Chain(L, k, q0), draw(st.floats(0.1, 0.4)) * sum(L)
 
 
