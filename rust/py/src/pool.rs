@@ -15,6 +15,9 @@
 //!   workers exit once idle). So the library holds at most `MAX_THREADS` idle threads, plus
 //!   those of pools still busy in calls from other Python threads. `threads=None` is the
 //!   pool of `std::thread::available_parallelism()` workers.
+//! - **no queueing between callers**: a call takes a pool no other call is using (building
+//!   another of the same size when all are busy), so concurrent calls from several Python
+//!   threads run side by side.
 
 use std::sync::{Arc, Mutex};
 
@@ -72,14 +75,21 @@ pub fn check_threads(threads: Option<i64>) -> PyResult<Option<usize>> {
     }
 }
 
-/// The pool of `threads` workers (`None`: [`default_threads`]), built on first use.
+/// A pool of `threads` workers (`None`: [`default_threads`]) that no other call is using,
+/// built on first use. Concurrent calls (Python threads, a Dask worker's tasks) get pools of
+/// their own: two `threads=1` calls at once run side by side instead of queueing on one
+/// worker. A pool is idle when only the cache holds it.
 pub fn get(threads: Option<usize>) -> PyResult<Arc<ThreadPool>> {
     let t = threads
         .unwrap_or_else(default_threads)
         .clamp(1, MAX_THREADS);
     {
         let mut g = lock();
-        if let Some(i) = g.pools.iter().position(|(n, _)| *n == t) {
+        if let Some(i) = g
+            .pools
+            .iter()
+            .position(|(n, p)| *n == t && Arc::strong_count(p) == 1)
+        {
             let e = g.pools.remove(i);
             let p = e.1.clone();
             g.pools.push(e);
@@ -95,10 +105,6 @@ pub fn get(threads: Option<usize>) -> PyResult<Arc<ThreadPool>> {
     let p = Arc::new(p);
     let evicted = {
         let mut g = lock();
-        if let Some((_, q)) = g.pools.iter().find(|(n, _)| *n == t) {
-            // Another thread built the same pool meanwhile: use that one.
-            return Ok(q.clone());
-        }
         g.pools.push((t, p.clone()));
         let mut evicted = Vec::new();
         while g.pools.len() > 1
