@@ -151,23 +151,27 @@ pub fn opt_index_arg(
     }
 }
 
-/// Physical memory of the machine in bytes, where the OS tells it (Linux: `/proc/meminfo`).
-fn physical_memory() -> Option<u128> {
-    static MEM: std::sync::OnceLock<Option<u128>> = std::sync::OnceLock::new();
-    *MEM.get_or_init(|| {
-        let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-        let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
-        let kb: u128 = line.split_whitespace().nth(1)?.parse().ok()?;
-        Some(kb * 1024)
-    })
+/// Memory the machine can give a new allocation now, in bytes, where the OS tells it (Linux:
+/// `MemAvailable` of `/proc/meminfo`: free memory plus what the kernel can reclaim without
+/// swapping; `MemTotal` would let through a request the OOM killer then ends).
+fn available_memory() -> Option<u128> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u128 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
+/// Requests below this size are not compared with the available memory (reading it costs
+/// tens of microseconds, more than a small call).
+const CHECKED_FROM: u128 = 1 << 26;
+
 /// `MemoryError` (naming `what`, `n` and the bytes) when `bytes` cannot be held in this
-/// process: more than the address space, or more than the machine's physical memory. The
-/// allocations themselves are checked too (a failure is an error, not an abort); this check
-/// refuses up front what could only end in swapping or the OOM killer.
+/// process: more than the address space, or (from 64 MB on) more than the memory available
+/// now. The allocations themselves are checked too (a failure is an error, not an abort);
+/// this check refuses up front what could only end in swapping or the OOM killer.
 pub fn check_bytes(what: &'static str, n: usize, bytes: u128) -> PyResult<()> {
-    let too_big = bytes > isize::MAX as u128 || physical_memory().is_some_and(|m| bytes > m);
+    let too_big = bytes > isize::MAX as u128
+        || (bytes >= CHECKED_FROM && available_memory().is_some_and(|m| bytes > m));
     if too_big {
         return Err(to_py(Error::OutOfMemory { what, n, bytes }));
     }
