@@ -165,3 +165,14 @@ def test_a_failing_progress_callback_stops_the_batch():
         assert str(e) == "stop"
     # the process stays usable and the numbers unchanged
     assert np.array_equal(cs.critical_forces(L[:100], K[:100]), cs.critical_forces(L, K)[:100])
+
+
+def test_two_links_whose_second_is_below_half_an_ulp_of_the_first():
+    # L2 / L1 = 1e-16: L1 + L2 rounds to L1, and the Sturm bound built from `total - L1` was
+    # 0 (the batch failed with no convergence); the load is k1 L2 / (L1 (L1 + L2))
+    L = np.array([[1.0, 1e-16], [3.0, 2e-17]])
+    K = np.array([[1.0, 0.0], [2.0, 0.0]])
+    want = K[:, 0] * L[:, 1] / (L[:, 0] * (L[:, 0] + L[:, 1]))
+    np.testing.assert_allclose(cs.critical_forces(L, K), want, rtol=1e-14)
+    for b in range(2):
+        assert cs.critical_force(cs.Chain(L[b], K[b])) == pytest.approx(want[b], rel=1e-14)

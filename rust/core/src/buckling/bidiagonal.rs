@@ -110,11 +110,9 @@ impl Tgk {
             inv_next = inv;
         }
         gmax = gmax.max(prev_ea);
-        let t1 = if elastic {
-            lengths[0] * (total - lengths[0]) / total
-        } else {
-            0.0
-        };
+        // t_1 = L_1 (L_2 + .. + L_n) / (L_1 + .. + L_n): the suffix sum, not `total - L_1`
+        // (which is 0 when L_2 + .. is below half an ulp of L_1)
+        let t1 = if elastic { scale * suffix } else { 0.0 };
         // sigma_max^2 <= max_row (|e_l| + |e_r|)^2 <= 2 max_row (e_l^2 + e_r^2)
         self.upper = (2.0 * gmax + self.kappa * t1) * (1.0 + 1e-12) + f64::MIN_POSITIVE;
     }

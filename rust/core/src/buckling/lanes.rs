@@ -578,9 +578,11 @@ fn block<const W: usize>(
             na -= ((fa > 0.0) != (qa[j] > 0.0)) as i64;
             nb -= ((fb > 0.0) != (qb[j] > 0.0)) as i64;
         }
-        let certified = good[j] && !small[j] && na == 0 && nb >= 1;
-        cert[j] = valid[j] && (mech[j] || certified);
         v[j] = if mech[j] { 0.0 } else { x[j] * sigma[j] };
+        // a chain that is not a mechanism has a positive load: a zero (a load far below the
+        // scale of the coefficients) is never certified here, the banded solver answers
+        let certified = good[j] && !small[j] && na == 0 && nb >= 1 && v[j] > 0.0;
+        cert[j] = valid[j] && (mech[j] || certified);
     }
     (v, cert)
 }

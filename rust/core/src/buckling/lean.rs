@@ -171,11 +171,8 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
     gmax = gmax.max(prev_ea);
     let total = if elastic { suffix + lengths[0] } else { 1.0 };
     let scale = if elastic { lengths[0] / total } else { 0.0 };
-    let t1 = if elastic {
-        lengths[0] * (total - lengths[0]) / total
-    } else {
-        0.0
-    };
+    // the suffix sum, not `total - L_1` (0 when the rest is below half an ulp of L_1)
+    let t1 = if elastic { scale * suffix } else { 0.0 };
     let upper = (2.0 * gmax + kappa * t1) * (1.0 + 1e-12) + f64::MIN_POSITIVE;
     if !upper.is_finite() {
         return Ok(None);
