@@ -176,3 +176,20 @@ def test_two_links_whose_second_is_below_half_an_ulp_of_the_first():
     np.testing.assert_allclose(cs.critical_forces(L, K), want, rtol=1e-14)
     for b in range(2):
         assert cs.critical_force(cs.Chain(L[b], K[b])) == pytest.approx(want[b], rel=1e-14)
+
+
+def test_a_load_far_below_the_coefficients_is_never_a_zero():
+    # L2 / L1 ~ 1e-19: the critical force (3.8e-31) is far below the scale of the sweep's
+    # coefficients; it was reported as 0.0, a mechanism's value, for a chain with one
+    # passive joint. Single calls compute it by dqds; the batch raises (never a zero)
+    L, K = [1.08971905e07, 2.57134646e-12], [1.76836595e-05, 0.0]
+    want = K[0] * L[1] / (L[0] * (L[0] + L[1]))
+    c = cs.Chain(L, K)
+    assert cs.critical_force(c) == pytest.approx(want, rel=1e-14)
+    assert cs.buckling_modes(c).critical_force == pytest.approx(want, rel=1e-14)
+    try:
+        got = cs.critical_forces(np.array([L]), np.array([K]))[0]
+    except cs.ConvergenceError as e:
+        assert "below the resolution" in str(e)
+    else:
+        assert got == pytest.approx(want, rel=1e-14)

@@ -158,7 +158,7 @@ impl Banded {
         };
         for it in 0..MAX_ITER {
             if hi - lo <= 2.0 * delta * lo {
-                return Ok((0.5 * (lo + hi), lo, hi));
+                return self.positive(j, zeros, (0.5 * (lo + hi), lo, hi));
             }
             let ev = self
                 .tgk
@@ -202,7 +202,7 @@ impl Banded {
                 }
             }
             if ok {
-                return Ok((cand, lo, hi));
+                return self.positive(j, zeros, (cand, lo, hi));
             }
             delta *= 8.0;
             x = mid(lo, hi);
@@ -212,6 +212,26 @@ impl Banded {
             MAX_ITER,
             &format!("Laguerre/bisection for load {j} (bracket [{lo:.6e}, {hi:.6e}])"),
         ))
+    }
+
+    /// The root `r` of [`Banded::root`] unless it is a zero load where the chain has none
+    /// (`j >= zeros`): a load far below the scale of the sweep's coefficients, which this
+    /// iteration cannot resolve. That is an error, never a zero (a mechanism's value).
+    fn positive(&self, j: usize, zeros: usize, r: (f64, f64, f64)) -> Result<(f64, f64, f64)> {
+        if r.0 > 0.0 || j < zeros {
+            return Ok(r);
+        }
+        Err(Error::NoConvergence {
+            method: "banded",
+            iterations: 0,
+            residual: f64::NAN,
+            hint: format!(
+                "load {j} of a chain of {} links is below the resolution of the banded \
+                 iteration (upper bound {:.3e}); buckling_modes computes it by dqds",
+                self.tgk.m() + 1,
+                self.tgk.upper
+            ),
+        })
     }
 
     /// Critical force of the chain, reusing this workspace (the input is validated: an

@@ -243,9 +243,12 @@ pub fn critical_force(chain: &Chain, method: Method) -> Result<f64> {
         Method::Paper => paper::analysis(l, k, Some(1)).map(|a| a.critical_force),
         Method::Dense => dense::analysis(l, k, Some(1)).map(|a| a.critical_force),
         Method::Banded => banded::critical_force(l, k),
+        // where the banded iteration cannot resolve the load, every load by dqds (relatively
+        // accurate and certified, O(n^2): bounded in n) rather than the dense pencil (which
+        // is accurate only to eps times the largest load)
         Method::Auto => match banded::critical_force(l, k) {
             Err(Error::NoConvergence { .. }) if chain.n() <= 2000 => {
-                dense::analysis(l, k, Some(1)).map(|a| a.critical_force)
+                spectrum::loads(l, k, Some(1)).map(|v| v.first().copied().unwrap_or(0.0))
             }
             r => r,
         },

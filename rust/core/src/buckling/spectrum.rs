@@ -465,12 +465,13 @@ pub fn loads(lengths: &[f64], stiffness: &[f64], count: Option<usize>) -> Result
     v.sort_by(|a, b| a.total_cmp(b));
     if zeros == 0 && take > 0 {
         // the critical force exactly as `critical_force` reports it (both are certified;
-        // this way the two agree to the last digit)
-        let first = banded
-            .get_or_insert_with(Banded::new)
-            .critical_force(lengths, stiffness)?;
-        if first <= v.get(1).copied().unwrap_or(f64::INFINITY) {
-            v[0] = first;
+        // this way the two agree to the last digit); where the banded iteration cannot
+        // resolve it (a load far below its coefficients' scale), dqds's certified value stays
+        let b = banded.get_or_insert_with(Banded::new);
+        if let Ok(first) = b.critical_force(lengths, stiffness) {
+            if first <= v.get(1).copied().unwrap_or(f64::INFINITY) {
+                v[0] = first;
+            }
         }
     }
     Ok(v)
@@ -900,11 +901,11 @@ fn pipelined(
     pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
     if zeros == 0 && take > 0 {
         // the critical force exactly as `critical_force` reports it (see `loads`)
-        let first = banded
-            .get_or_insert_with(Banded::new)
-            .critical_force(lengths, stiffness)?;
-        if first <= pairs.get(1).map_or(f64::INFINITY, |p| p.0) && first != pairs[0].0 {
-            pairs[0] = (first, None);
+        let b = banded.get_or_insert_with(Banded::new);
+        if let Ok(first) = b.critical_force(lengths, stiffness) {
+            if first <= pairs.get(1).map_or(f64::INFINITY, |p| p.0) && first != pairs[0].0 {
+                pairs[0] = (first, None);
+            }
         }
     }
     Ok(Some(pairs.into_iter().unzip()))
