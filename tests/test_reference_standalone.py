@@ -1,6 +1,7 @@
 """Standalone tests of the pure-NumPy reference (``chainstiff.reference``).
 
-They load ``_results.py`` and ``reference.py`` straight from ``python/chainstiff`` under a
+They load ``_errors.py``, ``_results.py`` and the ``reference`` package straight from
+``python/chainstiff`` under a
 private stub package, so they run without the compiled extension ``chainstiff._core`` (and
 whether or not ``chainstiff/__init__.py`` imports).  Numbers are checked against the paper
 (Tables 1-3, eq. 1-3, 16, 20) and closed forms.
@@ -30,8 +31,13 @@ def _load():
     pkg = types.ModuleType(_STUB)
     pkg.__path__ = [str(PKG_DIR)]
     sys.modules[_STUB] = pkg
-    for sub in ("_results", "reference"):
-        spec = importlib.util.spec_from_file_location(f"{_STUB}.{sub}", PKG_DIR / f"{sub}.py")
+    for sub, path, search in (
+        ("_errors", PKG_DIR / "_errors.py", None),
+        ("_results", PKG_DIR / "_results.py", None),
+        ("reference", PKG_DIR / "reference" / "__init__.py", [str(PKG_DIR / "reference")]),
+    ):
+        spec = importlib.util.spec_from_file_location(
+            f"{_STUB}.{sub}", path, submodule_search_locations=search)
         mod = importlib.util.module_from_spec(spec)
         sys.modules[f"{_STUB}.{sub}"] = mod
         spec.loader.exec_module(mod)
@@ -360,7 +366,7 @@ def test_equilibrium_under_force():
     J = R.jacobian(two, g.angles)
     np.testing.assert_allclose(two.stiffness * (g.angles - two.initial_angles), J.T @ [-0.1, 0.0], atol=1e-12)
     assert g.kind == "min" and g.axial_load == pytest.approx(0.1)
-    assert issubclass(R.ConvergenceError, RuntimeError)
+    assert issubclass(R.ConvergenceError, ArithmeticError)  # one hierarchy with the core's
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,30 +1,16 @@
 //! Core errors -> Python exceptions. `InvalidInputError` and `UnreachableError` are
 //! `ValueError`s; `ConvergenceError` is an `ArithmeticError` (the input was fine, the
-//! iteration was not).
+//! iteration was not). One `From<Error> for PyErr` lets the binding use `?`.
 
 use chainstiff_core::Error;
-use pyo3::create_exception;
-use pyo3::exceptions::{PyArithmeticError, PyKeyboardInterrupt, PyMemoryError, PyValueError};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError};
 use pyo3::prelude::*;
 
-create_exception!(
-    chainstiff,
-    InvalidInputError,
-    PyValueError,
-    "An argument is out of its domain; the message names it and the index."
-);
-create_exception!(
-    chainstiff,
-    UnreachableError,
-    PyValueError,
-    "The requested tip position is out of the chain's reach."
-);
-create_exception!(
-    chainstiff,
-    ConvergenceError,
-    PyArithmeticError,
-    "An iterative solver stopped before reaching its tolerance."
-);
+// The classes are declared in Python (`chainstiff/_errors.py`) so that the pure-NumPy
+// reference raises the very same ones.
+pyo3::import_exception!(chainstiff._errors, InvalidInputError);
+pyo3::import_exception!(chainstiff._errors, UnreachableError);
+pyo3::import_exception!(chainstiff._errors, ConvergenceError);
 
 /// Maps a core error to its Python exception.
 pub fn to_py(e: Error) -> PyErr {
