@@ -49,7 +49,7 @@ def test_messy_csv_true_lines_and_row_errors(tmp_path, capsys):
     assert "column k3" in by["6"]["error"] and "'x'" in by["6"]["error"]
     assert "column L2 is empty" in by["8"]["error"]          # inner empty cell: an error
     assert "expected 7 fields, got 3" in by["9"]["error"]     # short row
-    assert "dense did not converge" in by["10"]["error"]      # a solver failure is a row error
+    assert "dense: the Cholesky factorisation of T failed" in by["10"]["error"]  # a solver failure is a row error
     assert "expected 7 fields, got 8" in by["11"]["error"]    # extra field
     for line in (4, 6, 8, 9, 10, 11):
         assert f"{src}:{line}: " in err

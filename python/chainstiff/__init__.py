@@ -15,6 +15,7 @@ from ._design import *  # noqa: F401,F403
 from ._design import __all__ as _design_all
 from ._equilibrium import *  # noqa: F401,F403
 from ._equilibrium import __all__ as _equilibrium_all
+from ._options import Follow, Method, OnInvalid
 from ._results import BucklingAnalysis, Curve, Curves, Equilibrium, Event, Mode
 
 __version__ = "0.1.0"
@@ -39,6 +40,9 @@ __all__ = [
     "Event",
     "Curve",
     "Curves",
+    "Method",
+    "Follow",
+    "OnInvalid",
     "reference",  # noqa: F405 (lazy, see __getattr__)
     *_buckling_all,
     *_equilibrium_all,

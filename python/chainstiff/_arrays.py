@@ -15,15 +15,11 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
-from ._core import Chain, InvalidInputError
+from ._core import Chain
+from ._errors import InvalidInputError, InvalidTypeError
 
 __all__ = [
     "Rows", "as_chain", "check_option", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
-
-
-class InvalidTypeError(InvalidInputError, TypeError):  # type: ignore[misc]
-    """An argument of the wrong kind: both an :class:`InvalidInputError` (a ``ValueError``)
-    and a ``TypeError``, so either ``except`` catches it (like NumPy's ``AxisError``)."""
 
 
 def _is_vector(v: Any) -> bool:

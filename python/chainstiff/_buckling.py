@@ -7,13 +7,14 @@ only build the result objects and drive the batch in chunks.
 from __future__ import annotations
 
 import warnings
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, Optional, Sequence, Tuple, get_args
 
 import numpy as np
 
 from . import _arrays, _core
 from ._core import Chain, InvalidInputError
-from ._results import BucklingAnalysis, Mode
+from ._options import Method, OnInvalid
+from ._results import BucklingAnalysis
 
 __all__ = ["critical_force", "buckling_modes", "critical_forces", "buckling_loads", "AccuracyWarning"]
 
@@ -43,7 +44,7 @@ class AccuracyWarning(UserWarning):
 ACCURACY_RTOL = 1e-8
 
 
-def _check_loads(chain: Chain, method: str, got: Sequence[float], ref: Sequence[float]) -> None:
+def _check_loads(chain: Any, method: str, got: Sequence[float], ref: Sequence[float]) -> None:
     """Warns when a load of ``method`` differs from the certified banded one."""
     worst, at = 0.0, -1
     for i, (g, r) in enumerate(zip(got, ref)):
@@ -52,8 +53,9 @@ def _check_loads(chain: Chain, method: str, got: Sequence[float], ref: Sequence[
             worst, at = d, i
     if worst > ACCURACY_RTOL:
         which = "critical force" if at == 0 else f"load of mode {at + 1}"
+        n = len(chain) if isinstance(chain, Chain) else len(chain[0])
         warnings.warn(
-            f'method="{method}" gives {got[at]!r} for the {which} of this {chain.n}-link '
+            f'method="{method}" gives {got[at]!r} for the {which} of this {n}-link '
             f"chain, the certified banded load is {ref[at]!r} (relative difference "
             f'{worst:.2e}); method="banded" (the default) is exact to ~1e-15',
             AccuracyWarning,
@@ -61,14 +63,14 @@ def _check_loads(chain: Chain, method: str, got: Sequence[float], ref: Sequence[
         )
 
 #: The buckling solvers (``method=``).
-METHODS = ("auto", "paper", "dense", "banded")
+METHODS = get_args(Method)
 
 #: Rows per call into the core in :func:`buckling_loads` (bounds memory, lets a progress
 #: bar advance between chunks); :func:`critical_forces` makes one call.
 CHUNK_ROWS = 1 << 16
 
 
-def critical_force(chain: Chain | Tuple[Any, ...], method: str = "auto", gradient: bool = False) -> Any:
+def critical_force(chain: Chain | Tuple[Any, ...], method: Method = "auto", gradient: bool = False) -> Any:
     """Critical (lowest) buckling load of a straight chain.
 
     The tip is guided along the chain's axis and loaded in compression; the result is the
@@ -126,34 +128,24 @@ def critical_force(chain: Chain | Tuple[Any, ...], method: str = "auto", gradien
     >>> [round(float(v), 12) for v in dk]   # F = k2 (1/L1 + 1/L2)
     [1.0, 2.0]
     """
-    # a Chain and the default method skip the conversions: a small chain's whole solve costs
-    # less than a Python function call
-    c: Chain = chain if type(chain) is Chain else _arrays.as_chain(chain)
-    if type(method) is not str or method != "auto":
-        method = _arrays.check_option(method, "method", METHODS)
     if gradient:
-        return _design_gradient(c, method)
-    f = _core.critical_force(c, method)
-    if method in ("paper", "dense"):
-        _check_loads(c, method, [f], [_core.critical_force(c, "banded")])
+        return _design_gradient(chain, method)
+    f = _core.critical_force(chain, method)  # the core parses the chain and the method
+    if method == "paper" or method == "dense":
+        _check_loads(chain, method, [f], [_core.critical_force(chain, "banded")])
     return f
 
 
-def _design_gradient(chain: Chain, method: str) -> Any:
+def _design_gradient(chain: Any, method: str) -> Any:
     from ._design import critical_force_gradient
 
-    if method not in ("auto", "banded"):
+    if not (isinstance(method, str) and method in ("auto", "banded")):
         raise InvalidInputError(f"method must be 'auto' or 'banded' with gradient=True, got {method!r}")
     return critical_force_gradient(chain)
 
 
-def _mode(d: dict) -> Mode:
-    d["angles"].setflags(write=False)  # the core's fresh array: Mode keeps it without a copy
-    return Mode(**d)
-
-
 def buckling_modes(
-    chain: Chain | Tuple[Any, ...], method: str = "auto", count: Optional[int] = None
+    chain: Chain | Tuple[Any, ...], method: Method = "auto", count: Optional[int] = None
 ) -> BucklingAnalysis:
     """Buckling loads and mode shapes of a straight chain, lowest load first.
 
@@ -203,25 +195,18 @@ def buckling_modes(
     >>> [round(float(v), 4) for v in a.eigenvalues]
     [-1.0822, -0.4337, -0.2841, 0.0, 0.0]
     """
-    c: Chain = _arrays.as_chain(chain)
-    method = _arrays.check_option(method, "method", METHODS)
-    r = _core.buckling_modes(c, method, count)
-    if method in ("paper", "dense"):
-        ref = _core.buckling_modes(c, "banded", len(r["modes"]))["modes"]
-        _check_loads(c, method, [m["load"] for m in r["modes"]], [m["load"] for m in ref])
-    return BucklingAnalysis(
-        critical_force=r["critical_force"],
-        modes=tuple(_mode(m) for m in r["modes"]),
-        method=r["method"],
-        eigenvalues=r["eigenvalues"],
-    )
+    a = _core.buckling_modes(chain, method, count)  # the core parses the chain and the method
+    if a.method == "paper" or a.method == "dense":
+        ref = _core.buckling_modes(chain, "banded", len(a.modes))
+        _check_loads(chain, a.method, [m.load for m in a.modes], [m.load for m in ref.modes])
+    return a
 
 
 def critical_forces(
     lengths,
     stiffness,
     threads: Optional[int] = None,
-    on_invalid: str = "raise",
+    on_invalid: OnInvalid = "raise",
     progress: bool = False,
     row_offset: int = 0,
     gradient: bool = False,
@@ -319,7 +304,7 @@ def buckling_loads(
     count: int = 1,
     labels: bool = False,
     threads: Optional[int] = None,
-    on_invalid: str = "raise",
+    on_invalid: OnInvalid = "raise",
     progress: bool = False,
     row_offset: int = 0,
 ):

@@ -1,25 +1,37 @@
 """Type stubs of the compiled extension ``chainstiff._core`` (the thin PyO3 skin of the Rust
 core). The public, documented API is in :mod:`chainstiff`; these are its building blocks."""
 
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, final
 
 import numpy as np
 import numpy.typing as npt
 
+from ._errors import ConvergenceError as ConvergenceError
+from ._errors import InvalidInputError as InvalidInputError
+from ._errors import UnreachableError as UnreachableError
+from ._results import BucklingAnalysis, Curve, Curves, Equilibrium
+
+__all__ = [
+    "InvalidInputError", "UnreachableError", "ConvergenceError", "Chain", "simd_level",
+    "critical_force", "buckling_modes", "critical_forces", "equilibria",
+    "equilibrium_under_force", "tip_stiffness", "force_deflection", "force_deflection_curves",
+    "critical_forces_at", "buckling_loads", "force_deflection_rows_at", "MAX_THREADS", "OPTIONS",
+    "barrier_logdet", "barrier_matrix", "critical_force_gradient", "critical_force_gradients",
+]
+
 #: Largest accepted ``threads=`` of the parallel batch functions.
 MAX_THREADS: int
+#: Every option's accepted names, ``{argument: (name, ...)}``.
+OPTIONS: Dict[str, Tuple[str, ...]]
 
-class InvalidInputError(ValueError): ...
-class UnreachableError(ValueError): ...
-class ConvergenceError(ArithmeticError): ...
-
+@final
 class Chain:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         lengths: npt.ArrayLike,
         stiffness: npt.ArrayLike,
         initial_angles: Optional[npt.ArrayLike] = None,
-    ) -> None: ...
+    ) -> "Chain": ...
     @staticmethod
     def uniform(
         n: int, length: float = 1.0, stiffness: float = 1.0, passive_base: bool = False
@@ -37,22 +49,23 @@ class Chain:
     @property
     def is_straight(self) -> bool: ...
     def __len__(self) -> int: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, value: object, /) -> bool: ...
     def __hash__(self) -> int: ...
 
-# --- buckling of the straight chain -------------------------------------------------------
-def critical_force(chain: Chain, method: str = "auto") -> float: ...
+# A chain argument: a Chain or ``(lengths, stiffness[, initial_angles])``; options are any
+# string (the binding parses them against ``OPTIONS``; the public API annotates them with the
+# ``Literal`` aliases of ``chainstiff._options``).
+_ChainLike = object
 
-# {"critical_force": float, "method": str, "eigenvalues": ndarray | None,
-#  "modes": [{"load", "angles", "transverse_reaction", "energy_factor", "half_waves",
-#             "signs", "label", "stable"}, ...]}
-def buckling_modes(chain: Chain, method: str = "auto", count: Optional[int] = None) -> Dict[str, Any]: ...
+# --- buckling of the straight chain -------------------------------------------------------
+def critical_force(chain: _ChainLike, method: str = ...) -> float: ...
+def buckling_modes(chain: _ChainLike, method: str = ..., count: Optional[int] = None) -> BucklingAnalysis: ...
 def critical_forces(
     lengths: npt.ArrayLike,
     stiffness: npt.ArrayLike,
     threads: Optional[int] = None,
-    on_invalid: str = "raise",
-    start: Optional[int] = 0,
+    on_invalid: str = ...,
+    start: Optional[int] = None,
     stop: Optional[int] = None,
     *,
     row_offset: Optional[int] = None,
@@ -61,42 +74,28 @@ def critical_forces(
 def simd_level() -> str: ...
 
 # --- equilibria, curves -------------------------------------------------------------------
-# (angles, fx, fy, energy, kind, label, dx, dy, tip_stiffness (2, 2))
-_EqTuple = Tuple[npt.NDArray[np.float64], float, float, float, str, str, float, float,
-                 npt.NDArray[np.float64]]
-# (kind, index, dx, axial_load, stiffness_before, stiffness_after, angles_before,
-#  angles_after, label_before, label_after)
-_EventTuple = Tuple[str, int, float, float, float, float, npt.NDArray[np.float64],
-                    npt.NDArray[np.float64], str, str]
-# (dx, dy, fx, fy, energy, angles, stiffness, stable, labels, events); per-point arrays are
-# (m,) for one curve and (B, m) for a batch (angles (m, n) / (B, m, n); labels and events
-# nested per chain in a batch)
-_CurveTuple = Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64],
-                    npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64],
-                    npt.NDArray[np.float64], npt.NDArray[np.bool_], list, list]
-
-def equilibria(chain: Chain, dx: float, dy: float = 0.0, grid: Optional[int] = None,
-               span: float = ...) -> List[_EqTuple]: ...
-def equilibrium_under_force(chain: Chain, fx: float, fy: float,
-                            start: Optional[Sequence[float]] = None) -> _EqTuple: ...
-def tip_stiffness(chain: Chain, angles: Sequence[float], fx: float,
+def equilibria(chain: _ChainLike, dx: float, dy: float = 0.0, grid: Optional[int] = None,
+               span: float = ...) -> List[Equilibrium]: ...
+def equilibrium_under_force(chain: _ChainLike, fx: float, fy: float,
+                            start: Optional[Sequence[float]] = None) -> Equilibrium: ...
+def tip_stiffness(chain: _ChainLike, angles: Sequence[float], fx: float,
                   fy: float) -> npt.NDArray[np.float64]: ...
-def force_deflection(chain: Chain, dx_values: npt.ArrayLike, follow: str = "stable",
+def force_deflection(chain: _ChainLike, dx_values: npt.ArrayLike, follow: str = ...,
                      dy: float = 0.0, grid: Optional[int] = None, span: float = ...,
-                     quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> _CurveTuple: ...
+                     quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> Curve: ...
 def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
                             initial_angles: Optional[npt.ArrayLike],
-                            dx_values: npt.ArrayLike, follow: str = "stable",
+                            dx_values: npt.ArrayLike, follow: str = ...,
                             dy: float = 0.0, grid: Optional[int] = None, span: float = ...,
                             quasi_ratio: float = 5.0,
-                            quasi_window: float = 0.05) -> _CurveTuple: ...
+                            quasi_window: float = 0.05) -> Curves: ...
 
 # sweep kernels (rust/py/src/sweep.rs)
 def critical_forces_at(
     lengths: npt.ArrayLike,
     stiffness: npt.ArrayLike,
     threads: Optional[int] = None,
-    on_invalid: str = "raise",
+    on_invalid: str = ...,
     row_offset: Optional[int] = None,
 ) -> npt.NDArray[np.float64]: ...
 def buckling_loads(
@@ -105,37 +104,37 @@ def buckling_loads(
     count: Optional[int] = None,
     first_mode: bool = False,
     threads: Optional[int] = None,
-    on_invalid: str = "raise",
+    on_invalid: Optional[str] = None,  # OnInvalid or "collect"
     row_offset: Optional[int] = None,
-    method: str = "banded",
+    method: str = ...,
 ) -> Tuple[Any, Any, Any, Any, Any, List[Tuple[int, str]]]: ...
 def force_deflection_rows_at(
     lengths: npt.ArrayLike,
     stiffness: npt.ArrayLike,
     initial_angles: Optional[npt.ArrayLike],
     dx_values: npt.ArrayLike,
-    follow: str = "stable",
+    follow: str = ...,
     dy: float = 0.0,
     grid: Optional[int] = None,
     span: float = ...,
     quasi_ratio: float = 5.0,
     quasi_window: float = 0.05,
     threads: Optional[int] = None,
-    on_invalid: str = "raise",
+    on_invalid: Optional[str] = None,  # OnInvalid or "collect"
     row_offset: Optional[int] = None,
-) -> Tuple[Any, ...]: ...
+) -> Tuple[Curves, npt.NDArray[np.bool_], List[Tuple[int, str]]]: ...
 
 # --- design: critical-force sensitivities -------------------------------------------------
 # (force, d_lengths (n,), d_stiffness (n,), degenerate)
 def critical_force_gradient(
-    chain: Chain,
+    chain: _ChainLike,
 ) -> Tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64], bool]: ...
 # (F (B,), dL (B, n), dk (B, n), degenerate (B,)) for rows start..stop
 def critical_force_gradients(
     lengths: npt.ArrayLike,
     stiffness: npt.ArrayLike,
     threads: Optional[int] = None,
-    on_invalid: str = "raise",
+    on_invalid: str = ...,
     start: Optional[int] = None,
     stop: Optional[int] = None,
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]: ...

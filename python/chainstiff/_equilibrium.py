@@ -1,7 +1,7 @@
 """Equilibria, force control, tip stiffness and force-deflection curves (theory §3-5 of the docs).
 
-Thin wrappers over the Rust core (:mod:`chainstiff._core`): the core validates and computes,
-this module only builds the result objects of :mod:`chainstiff._results`.
+Thin wrappers over the Rust core (:mod:`chainstiff._core`): the core validates, computes and
+returns the result objects of :mod:`chainstiff._results`; this module documents them.
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _arrays, _core
-from ._results import Curve, Curves, Equilibrium, Event
+from ._options import Follow, OnInvalid
+from ._results import Curve, Curves, Equilibrium
 
 __all__ = [
     "equilibria",
@@ -22,27 +23,6 @@ __all__ = [
     "force_deflection",
     "force_deflection_curves",
 ]
-
-_FOLLOW = ("stable", "global")
-
-
-_chain = _arrays.as_chain
-
-
-def _follow(follow: object) -> str:
-    if not isinstance(follow, str) or follow not in _FOLLOW:
-        raise _core.InvalidInputError(
-            f"follow must be one of {', '.join(repr(f) for f in _FOLLOW)}, got {follow!r}"
-        )
-    return follow
-
-
-def _grid(grid: object) -> Optional[int]:
-    if grid is None:
-        return None
-    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)):
-        raise _core.InvalidInputError(f"grid must be an integer >= 3 or None, got {grid!r}")
-    return int(grid)
 
 
 def _float(name: str, v: object) -> float:
@@ -55,22 +35,6 @@ def _float(name: str, v: object) -> float:
     except OverflowError:  # an int beyond float64 (2**1024)
         raise _core.InvalidInputError(f"{name} is too large for a float64: got {v!r}") from None
     return f
-
-
-def _equilibrium(t: tuple) -> Equilibrium:
-    q, fx, fy, energy, kind, label, dx, dy, ks = t
-    return Equilibrium(
-        angles=q, fx=fx, fy=fy, axial_load=-fx, energy=energy, kind=kind,
-        stable=(kind == "min"), label=label, dx=dx, dy=dy, tip_stiffness=ks,
-    )
-
-
-def _event(t: tuple) -> Event:
-    kind, index, dx, load, sb, sa, qb, qa, lb, la = t
-    return Event(
-        kind=kind, index=int(index), dx=dx, axial_load=load, stiffness_before=sb,
-        stiffness_after=sa, angles_before=qb, angles_after=qa, label_before=lb, label_after=la,
-    )
 
 
 def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int] = None,
@@ -124,10 +88,7 @@ def equilibria(chain: object, dx: float, dy: float = 0.0, *, grid: Optional[int]
     >>> round(eqs[0].axial_load, 3)
     1.002
     """
-    c = _chain(chain)
-    out = _core.equilibria(c, _float("dx", dx), _float("dy", dy), _grid(grid),
-                           _float("span", span))
-    return [_equilibrium(t) for t in out]
+    return _core.equilibria(chain, _float("dx", dx), _float("dy", dy), grid, _float("span", span))
 
 
 def equilibrium_under_force(chain: object, fx: float, fy: float,
@@ -163,9 +124,7 @@ def equilibrium_under_force(chain: object, fx: float, fy: float,
     >>> e.kind, round(e.axial_load, 3)
     ('min', 0.1)
     """
-    c = _chain(chain)
-    return _equilibrium(_core.equilibrium_under_force(c, _float("fx", fx), _float("fy", fy),
-                                                      start))
+    return _core.equilibrium_under_force(chain, _float("fx", fx), _float("fy", fy), start)
 
 
 def tip_stiffness(chain: object, angles: Sequence[float], fx: float, fy: float) -> np.ndarray:
@@ -183,20 +142,10 @@ def tip_stiffness(chain: object, angles: Sequence[float], fx: float, fy: float) 
     >>> K.shape
     (2, 2)
     """
-    c = _chain(chain)
-    return _core.tip_stiffness(c, angles, _float("fx", fx), _float("fy", fy))
+    return _core.tip_stiffness(chain, angles, _float("fx", fx), _float("fy", fy))
 
 
-def _curve(t: tuple, follow: str) -> Curve:
-    dx, dy, fx, fy, energy, angles, stiff, stable, labels, events = t
-    return Curve(
-        dx=dx, dy=dy, fx=fx, fy=fy, axial_load=-np.asarray(fx), energy=energy, angles=angles,
-        stiffness=stiff, stable=stable, labels=tuple(labels),
-        events=tuple(_event(e) for e in events), follow=follow,
-    )
-
-
-def force_deflection(chain: object, dx_values: npt.ArrayLike, follow: str = "stable", *,
+def force_deflection(chain: object, dx_values: npt.ArrayLike, follow: Follow = "stable", *,
                      dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
                      quasi_ratio: float = 5.0, quasi_window: float = 0.05) -> Curve:
     """Force-deflection curve of a displacement sweep ``dx_values`` at fixed ``dy``.
@@ -259,20 +208,17 @@ def force_deflection(chain: object, dx_values: npt.ArrayLike, follow: str = "sta
     >>> round(c.events[0].stiffness_after, 6)  # k / (3 L^2), from eq. 1-3
     0.333333
     """
-    c = _chain(chain)
-    f = _follow(follow)
-    t = _core.force_deflection(c, dx_values, f, _float("dy", dy), _grid(grid),
-                               _float("span", span), _float("quasi_ratio", quasi_ratio),
-                               _float("quasi_window", quasi_window))
-    return _curve(t, f)
+    return _core.force_deflection(chain, dx_values, follow, _float("dy", dy), grid,
+                                  _float("span", span), _float("quasi_ratio", quasi_ratio),
+                                  _float("quasi_window", quasi_window))
 
 
 def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
                             initial_angles: Optional[npt.ArrayLike], dx_values: npt.ArrayLike,
-                            follow: str = "stable", *,
+                            follow: Follow = "stable", *,
                             dy: float = 0.0, grid: Optional[int] = None, span: float = math.pi,
                             quasi_ratio: float = 5.0, quasi_window: float = 0.05,
-                            threads: Optional[int] = None, on_invalid: str = "raise",
+                            threads: Optional[int] = None, on_invalid: OnInvalid = "raise",
                             progress: bool = False, row_offset: int = 0) -> Curves:
     """Force-deflection curves of many chains on one sweep, in parallel (GIL released).
 
@@ -315,22 +261,15 @@ def force_deflection_curves(lengths: npt.ArrayLike, stiffness: npt.ArrayLike,
     >>> [len(c) for c in curves]
     [4, 4]
     """
-    f = _follow(follow)
     if (threads is not None or on_invalid != "raise" or progress or row_offset or np.ndim(dx_values) == 2
             or _arrays.is_pandas(lengths) or _arrays.is_pandas(stiffness)):
         from ._sweep import force_deflection_rows
 
-        return force_deflection_rows(lengths, stiffness, initial_angles, dx_values, f, _float("dy", dy),
-                                     _grid(grid), _float("span", span), _float("quasi_ratio", quasi_ratio),
+        return force_deflection_rows(lengths, stiffness, initial_angles, dx_values, follow, _float("dy", dy),
+                                     grid, _float("span", span), _float("quasi_ratio", quasi_ratio),
                                      _float("quasi_window", quasi_window), threads, on_invalid,
                                      progress, row_offset)
-    t = _core.force_deflection_curves(lengths, stiffness, initial_angles, dx_values, f,
-                                      _float("dy", dy), _grid(grid), _float("span", span),
-                                      _float("quasi_ratio", quasi_ratio),
-                                      _float("quasi_window", quasi_window))
-    dx, dy_, fx, fy, energy, angles, stiff, stable, labels, events = t
-    return Curves(
-        dx=dx, dy=dy_, fx=fx, fy=fy, axial_load=-np.asarray(fx), energy=energy, angles=angles,
-        stiffness=stiff, stable=stable, labels=tuple(tuple(lb) for lb in labels),
-        events=tuple(tuple(_event(e) for e in ev) for ev in events), follow=f,
-    )
+    return _core.force_deflection_curves(lengths, stiffness, initial_angles, dx_values, follow,
+                                         _float("dy", dy), grid, _float("span", span),
+                                         _float("quasi_ratio", quasi_ratio),
+                                         _float("quasi_window", quasi_window))

@@ -27,3 +27,8 @@ class ConvergenceError(ArithmeticError):
     iteration was not)."""
 
     __module__ = "chainstiff"
+
+
+class InvalidTypeError(InvalidInputError, TypeError):
+    """An argument of the wrong kind: both an :class:`InvalidInputError` (a ``ValueError``)
+    and a ``TypeError``, so either ``except`` catches it (like NumPy's ``AxisError``)."""

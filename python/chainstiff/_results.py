@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import operator
 from dataclasses import dataclass, field, fields
-from typing import Any, Iterator, Optional, Tuple, Union, overload
+from typing import Any, Iterator, Optional, Sequence, Tuple, Union, overload
 
 import numpy as np
 
@@ -425,6 +425,15 @@ class Curves(_Value):
 
     def __iter__(self) -> Iterator[Curve]:
         return (self[b] for b in range(len(self)))
+
+    @classmethod
+    def concatenate(cls, parts: "Sequence[Curves]") -> "Curves":
+        """The chains of ``parts`` (curves of one sweep and policy) in order, as one
+        :class:`Curves`."""
+        arrays = {name: np.concatenate([getattr(p, name) for p in parts])
+                  for name in (*_CURVE_ARRAYS, "stable")}
+        return cls(**arrays, labels=tuple(lb for p in parts for lb in p.labels),
+                   events=tuple(ev for p in parts for ev in p.events), follow=parts[0].follow)
 
     def _event_counts(self) -> str:
         counts: "dict[str, int]" = {}

@@ -15,9 +15,11 @@ import io
 import json
 import math
 import sys
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, get_args
 
 import numpy as np
+
+from ._options import Follow, Method
 
 EXIT_USAGE = 2
 
@@ -341,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     fmt = argparse.RawDescriptionHelpFormatter
-    methods = ["auto", "paper", "dense", "banded"]
+    methods = list(get_args(Method))
 
     s = sub.add_parser("critical", help="critical force of a straight chain", epilog=EPILOG["critical"],
                        formatter_class=fmt)
@@ -364,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dx-min", type=float, default=0.0, help="first tip deflection (default 0)")
     s.add_argument("--dx-max", type=float, required=True, help="last tip deflection")
     s.add_argument("--points", type=int, default=101, help="number of points (default 101)")
-    s.add_argument("--follow", default="stable", choices=["stable", "global"])
+    s.add_argument("--follow", default="stable", choices=list(get_args(Follow)))
     s.add_argument("--format", default="csv", choices=["csv", "json"],
                    help="table format (json: strict JSON, as --json)")
     s.add_argument("--out", default=None, help="write the table to this file instead of stdout")

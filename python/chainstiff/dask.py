@@ -32,6 +32,7 @@ except ImportError as e:  # pragma: no cover - exercised only without dask
 from ._buckling import buckling_loads as _buckling_loads
 from ._buckling import critical_forces as _critical_forces
 from ._equilibrium import force_deflection_curves as _force_deflection_curves
+from ._options import Follow, OnInvalid
 
 __all__ = ["critical_forces", "buckling_loads", "force_deflection_curves"]
 
@@ -68,7 +69,7 @@ def _as_pair(lengths: Any, stiffness: Any) -> Any:
 
 
 def critical_forces(lengths: Any, stiffness: Any, threads: Optional[int] = 1,
-                    on_invalid: str = "raise") -> Any:
+                    on_invalid: OnInvalid = "raise") -> Any:
     """:func:`chainstiff.critical_forces` block by block: a lazy ``(B,)`` dask array (a dask
     Series on the DataFrame's index for dask DataFrame input)."""
     index_of = stiffness if hasattr(stiffness, "to_dask_array") else None
@@ -95,7 +96,7 @@ def _to_series(arr: Any, like: Any) -> Any:
 
 
 def buckling_loads(lengths: Any, stiffness: Any, count: int = 1, threads: Optional[int] = 1,
-                   on_invalid: str = "raise") -> Any:
+                   on_invalid: OnInvalid = "raise") -> Any:
     """:func:`chainstiff.buckling_loads` block by block: a lazy ``(B, count)`` dask array."""
     L, K = _as_pair(lengths, stiffness)
 
@@ -107,8 +108,8 @@ def buckling_loads(lengths: Any, stiffness: Any, count: int = 1, threads: Option
 
 
 def force_deflection_curves(lengths: Any, stiffness: Any, initial_angles: Any, dx_values: Any,
-                            follow: str = "stable", threads: Optional[int] = 1,
-                            on_invalid: str = "raise", **options: Any) -> Any:
+                            follow: Follow = "stable", threads: Optional[int] = 1,
+                            on_invalid: OnInvalid = "raise", **options: Any) -> Any:
     """:func:`chainstiff.force_deflection_curves` block by block: a list of delayed
     :class:`~chainstiff.Curves`, one per row block (``dask.compute(*blocks)`` gives them in
     order; their rows are the global rows in order)."""
@@ -127,7 +128,7 @@ def force_deflection_curves(lengths: Any, stiffness: Any, initial_angles: Any, d
     return out
 
 
-def _curves_block(lb: Any, kb: Any, q: Any, d: Any, follow: str, row_offset: int, **kw: Any) -> Any:
+def _curves_block(lb: Any, kb: Any, q: Any, d: Any, follow: Follow, row_offset: int, **kw: Any) -> Any:
     """One block's curves; their frames name the global rows (``chain`` column)."""
     from ._frames import keep_index
 

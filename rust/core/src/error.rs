@@ -13,16 +13,22 @@ pub enum Error {
         index: Option<usize>,
         reason: String,
     },
-    /// An iterative method stopped before reaching its tolerance.
-    #[error(
-        "{method} did not converge after {iterations} iterations (residual {residual:.3e}): {hint}"
-    )]
+    /// An iterative method ran through its iteration cap (`iterations`) before reaching its
+    /// tolerance. `residual` is the last relative residual, NaN where the method has none to
+    /// report (the message then leaves it out).
+    #[error("{method} did not converge after {iterations} iterations{}: {hint}", fmt_residual(*residual))]
     NoConvergence {
         method: &'static str,
         iterations: usize,
         residual: f64,
         hint: String,
     },
+    /// A factorisation or an iteration broke down before it could finish, whatever the
+    /// iteration count: a singular or non-finite pivot, an overflow, a vector that vanished,
+    /// a value below what the method can resolve, a search that found nothing. `what` says
+    /// which step failed and why.
+    #[error("{method}: {what}")]
+    Breakdown { method: &'static str, what: String },
     /// The requested tip position is out of the chain's reach.
     #[error("the tip target ({x:.6}, {y:.6}) is out of reach: {reason}")]
     Unreachable { x: f64, y: f64, reason: String },
@@ -54,6 +60,14 @@ fn fmt_bytes(bytes: u128) -> String {
     }
 }
 
+fn fmt_residual(residual: f64) -> String {
+    if residual.is_finite() {
+        format!(" (residual {residual:.3e})")
+    } else {
+        String::new()
+    }
+}
+
 fn fmt_invalid(name: &str, index: Option<usize>, reason: &str) -> String {
     match index {
         Some(i) => format!("{name}[{i}] {reason}"),
@@ -62,6 +76,14 @@ fn fmt_invalid(name: &str, index: Option<usize>, reason: &str) -> String {
 }
 
 impl Error {
+    /// Shorthand for [`Error::Breakdown`].
+    pub fn breakdown(method: &'static str, what: impl Into<String>) -> Self {
+        Error::Breakdown {
+            method,
+            what: what.into(),
+        }
+    }
+
     /// Shorthand for [`Error::InvalidInput`].
     pub fn invalid(name: &'static str, index: Option<usize>, reason: impl Into<String>) -> Self {
         Error::InvalidInput {

@@ -2,48 +2,16 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use chainstiff_core::buckling::{self, batch, lanes, Method, Mode, OnInvalid, RowError};
-use chainstiff_core::Error;
+use chainstiff_core::buckling::{self, batch, lanes, Method, OnInvalid};
 use numpy::{PyArray1, PyUntypedArrayMethods};
-use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
 
-use crate::chain::PyChain;
-use crate::convert::{arr2, check_bytes, opt_index_arg, opt_int_arg, shape_str};
-use crate::errors::{invalid, to_py};
+use crate::chain::ChainArg;
+use crate::convert::{arr2, check_bytes, opt_index_arg, opt_int_arg, shape_str, Opt};
+use crate::errors::{invalid, Result};
 use crate::pool;
+use crate::results;
 use crate::run::{self, Work};
-
-fn chain_of<'a>(obj: &'a Bound<'_, PyAny>) -> PyResult<&'a Bound<'a, PyChain>> {
-    obj.cast::<PyChain>().map_err(|_| {
-        PyTypeError::new_err(format!(
-            "chain must be a chainstiff.Chain, got {}",
-            obj.get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_else(|_| "?".into())
-        ))
-    })
-}
-
-fn method_of(s: &str) -> PyResult<Method> {
-    s.parse::<Method>().map_err(to_py)
-}
-
-/// The mode as a dict; its angles become a NumPy array without a copy.
-fn mode_dict<'py>(py: Python<'py>, m: Mode) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("load", m.load)?;
-    d.set_item("transverse_reaction", m.transverse_reaction)?;
-    d.set_item("energy_factor", m.energy_factor)?;
-    d.set_item("half_waves", m.half_waves)?;
-    d.set_item("signs", m.signs)?;
-    d.set_item("label", m.label)?;
-    d.set_item("stable", m.stable)?;
-    d.set_item("angles", PyArray1::from_vec(py, m.angles))?;
-    Ok(d)
-}
 
 /// Estimated cost (ns) of a buckling solve: O(n) per mode for the banded solver, O(n^3) for
 /// the dense pencil and the paper's algorithm (only the run mode depends on it).
@@ -60,48 +28,45 @@ fn buckling_cost(n: usize, method: Method, modes: usize) -> f64 {
 
 /// Critical force of a straight chain (float). See ``chainstiff.critical_force``.
 #[pyfunction]
-#[pyo3(signature = (chain, method="auto"))]
-fn critical_force(py: Python<'_>, chain: &Bound<'_, PyAny>, method: &str) -> PyResult<f64> {
-    let c = chain_of(chain)?;
-    let m = method_of(method)?;
-    let inner = &c.get().inner;
+#[pyo3(signature = (chain, method=Opt(Method::Auto)))]
+fn critical_force(py: Python<'_>, chain: ChainArg<'_>, method: Opt<Method>) -> Result<f64> {
+    let m = method.0;
+    let inner = &chain.get().inner;
     match Work::from_cost_ns(buckling_cost(inner.n(), m, 1)) {
         // Small chains are cheaper than a GIL release.
-        Work::Inline => buckling::critical_force(inner, m).map_err(to_py),
+        Work::Inline => Ok(buckling::critical_force(inner, m)?),
         work => {
             // The job holds a reference to the (immutable) chain, not a copy: copying a
             // chain of 10^6 links costs as much as a quarter of its solve.
-            let chain: Py<PyChain> = c.clone().unbind();
-            run::owned(py, work, None, move || {
+            let chain = chain.unbind();
+            Ok(run::owned(py, work, None, move || {
                 buckling::critical_force(&chain.get().inner, m)
-            })?
-            .map_err(to_py)
+            })??)
         }
     }
 }
 
-/// Buckling modes as ``(critical_force, [mode dicts], eigenvalues or None, method)``.
+/// Buckling modes: a ``chainstiff.BucklingAnalysis``.
 #[pyfunction]
-#[pyo3(signature = (chain, method="auto", count=None))]
+#[pyo3(signature = (chain, method=Opt(Method::Auto), count=None))]
 fn buckling_modes<'py>(
     py: Python<'py>,
-    chain: &Bound<'py, PyAny>,
-    method: &str,
+    chain: ChainArg<'py>,
+    method: Opt<Method>,
     count: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let c = chain_of(chain)?;
-    let m = method_of(method)?;
+) -> Result<Bound<'py, PyAny>> {
+    let m = method.0;
     let count = match opt_int_arg(count, "count")? {
         None => None,
         Some(v) if v < 1 => {
             return Err(invalid(format!(
                 "count must be between 1 and n - 1 = {}, got {v}",
-                c.get().inner.n() - 1
+                chain.get().inner.n() - 1
             )))
         }
         Some(v) => Some(v as usize),
     };
-    let inner = c.get().inner.clone();
+    let inner = chain.get().inner.clone();
     let modes = count.unwrap_or(inner.n().saturating_sub(1));
     // The mode shapes (n + 1 floats each) are held by the core and again by the returned
     // arrays: refuse up front what cannot fit rather than fail (or abort) half-way.
@@ -117,30 +82,8 @@ fn buckling_modes<'py>(
     let work = Work::from_cost_ns(buckling_cost(inner.n(), m, modes));
     let a = run::owned(py, work, None, move || {
         buckling::buckling_modes(&inner, m, count)
-    })?
-    .map_err(to_py)?;
-    let out = PyDict::new(py);
-    out.set_item("critical_force", a.critical_force)?;
-    let modes = PyList::empty(py);
-    for md in a.modes {
-        modes.append(mode_dict(py, md)?)?;
-    }
-    out.set_item("modes", modes)?;
-    match &a.eigenvalues {
-        Some(ev) => out.set_item("eigenvalues", PyArray1::from_slice(py, ev))?,
-        None => out.set_item("eigenvalues", py.None())?,
-    }
-    out.set_item("method", a.method.name())?;
-    Ok(out)
-}
-
-fn row_err(e: RowError) -> PyErr {
-    let msg = e.to_string();
-    match e.error {
-        Error::InvalidInput { .. } => invalid(msg),
-        Error::NoConvergence { .. } => crate::errors::ConvergenceError::new_err(msg),
-        other => to_py(other),
-    }
+    })??;
+    results::analysis(py, a)
 }
 
 /// Critical forces of the rows of ``lengths`` and ``stiffness`` (2-D float arrays of the
@@ -149,20 +92,20 @@ fn row_err(e: RowError) -> PyErr {
 /// the number of rows done so far while a long batch runs (from the calling thread, every
 /// 20 ms) and once at the end.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=None, stop=None, *, row_offset=None, progress=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid=Opt(OnInvalid::Raise), start=None, stop=None, *, row_offset=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn critical_forces<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
     threads: Option<&Bound<'py, PyAny>>,
-    on_invalid: &str,
+    on_invalid: Opt<OnInvalid>,
     start: Option<&Bound<'py, PyAny>>,
     stop: Option<&Bound<'py, PyAny>>,
     row_offset: Option<&Bound<'py, PyAny>>,
     progress: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
+) -> Result<Bound<'py, PyArray1<f64>>> {
+    let oi = on_invalid.0;
     let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
     let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
     let progress = progress.filter(|p| !p.is_none());
@@ -220,7 +163,7 @@ fn critical_forces<'py>(
             }
         }
     };
-    res.map_err(row_err)?;
+    res?;
     if let Some(p) = progress {
         p.call1((done.load(Ordering::Relaxed),))?;
     }

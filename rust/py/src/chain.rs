@@ -3,9 +3,69 @@
 use chainstiff_core::Chain;
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::{PyList, PyTuple};
 
 use crate::convert::{check_bytes, int_arg, ro_array, vec1};
-use crate::errors::to_py;
+use crate::errors::{invalid, wrong_type, Result};
+
+/// The one calling convention of every function that takes a chain: a `chainstiff.Chain`, or
+/// a tuple (or list) `(lengths, stiffness[, initial_angles])` that is validated into one.
+pub struct ChainArg<'py>(Bound<'py, PyChain>);
+
+impl<'py> ChainArg<'py> {
+    pub fn get(&self) -> &PyChain {
+        self.0.get()
+    }
+    /// The chain as an owned reference (for a job that outlives the borrow).
+    pub fn unbind(self) -> Py<PyChain> {
+        self.0.unbind()
+    }
+}
+
+impl<'py> FromPyObject<'_, 'py> for ChainArg<'py> {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'_, 'py, PyAny>) -> PyResult<Self> {
+        if let Ok(c) = obj.cast::<PyChain>() {
+            return Ok(ChainArg(c.to_owned()));
+        }
+        let parts: Option<Vec<Bound<'py, PyAny>>> = if let Ok(t) = obj.cast::<PyTuple>() {
+            Some(t.iter().collect())
+        } else if let Ok(l) = obj.cast::<PyList>() {
+            Some(l.iter().collect())
+        } else {
+            None
+        };
+        let vectors = |p: &[Bound<'py, PyAny>]| {
+            p.iter().all(|v| {
+                v.py()
+                    .import("numpy")
+                    .and_then(|np| np.call_method1("ndim", (v,)))
+                    .and_then(|d| d.extract::<usize>())
+                    .is_ok_and(|d| d == 1)
+            })
+        };
+        match parts {
+            Some(p) if (p.len() == 2 || p.len() == 3) && vectors(&p) => {
+                let q0 = p.get(2).filter(|a| !a.is_none());
+                let chain = PyChain::new(&p[0], &p[1], q0)?;
+                Ok(ChainArg(Bound::new(obj.py(), chain)?))
+            }
+            _ => {
+                let kind = obj
+                    .get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_else(|_| "?".into());
+                Err(wrong_type(format!(
+                    "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, \
+                     initial_angles]), got {kind}"
+                ))
+                .into())
+            }
+        }
+    }
+}
 
 /// A planar serial chain of ``n >= 2`` rigid links joined by elastic revolute joints.
 ///
@@ -91,13 +151,12 @@ impl std::fmt::Display for Fmt {
 
 /// The values of a 1-D array-like: one copy of the memory of a contiguous float64 array,
 /// [`vec1`] for anything else.
-fn values(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+fn values(obj: &Bound<'_, PyAny>, name: &str) -> Result<Vec<f64>> {
     if let Ok(a) = obj.cast::<PyArray1<f64>>() {
         if let Ok(ro) = a.try_readonly() {
             if let Ok(s) = ro.as_slice() {
                 let mut v =
-                    chainstiff_core::alloc::try_with_capacity(name_of(name), s.len(), s.len())
-                        .map_err(to_py)?;
+                    chainstiff_core::alloc::try_with_capacity(name_of(name), s.len(), s.len())?;
                 v.extend_from_slice(s);
                 return Ok(v);
             }
@@ -121,7 +180,7 @@ impl PyChain {
         lengths: &Bound<'_, PyAny>,
         stiffness: &Bound<'_, PyAny>,
         initial_angles: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<Self> {
+    ) -> Result<Self> {
         let l = values(lengths, "lengths")?;
         let k = values(stiffness, "stiffness")?;
         let q0 = match initial_angles {
@@ -129,7 +188,7 @@ impl PyChain {
             _ => None,
         };
         Ok(PyChain {
-            inner: Chain::new(l, k, q0).map_err(to_py)?,
+            inner: Chain::new(l, k, q0)?,
         })
     }
 
@@ -155,12 +214,12 @@ impl PyChain {
         length: f64,
         stiffness: f64,
         passive_base: bool,
-    ) -> PyResult<Self> {
+    ) -> Result<Self> {
         let n = int_arg(n, "n")?;
         if n < 2 {
-            return Err(crate::errors::invalid(format!("n must be >= 2, got {n}")));
+            return Err(invalid(format!("n must be >= 2, got {n}")));
         }
-        let n = usize::try_from(n).map_err(|_| crate::errors::invalid("n is too large"))?;
+        let n = usize::try_from(n).map_err(|_| invalid("n is too large"))?;
         // Three arrays of n floats (lengths, stiffnesses, initial angles).
         check_bytes(
             "the lengths, stiffnesses and angles",
@@ -168,23 +227,23 @@ impl PyChain {
             3 * (n as u128) * 8,
         )?;
         Ok(PyChain {
-            inner: Chain::uniform(n, length, stiffness, passive_base).map_err(to_py)?,
+            inner: Chain::uniform(n, length, stiffness, passive_base)?,
         })
     }
 
     /// Link lengths ``L`` (read-only array).
     #[getter]
-    fn lengths<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn lengths<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<f64>>> {
         ro_array(py, self.inner.lengths())
     }
     /// Joint stiffnesses ``k`` (read-only array).
     #[getter]
-    fn stiffness<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn stiffness<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<f64>>> {
         ro_array(py, self.inner.stiffness())
     }
     /// Unloaded joint angles ``q0`` (read-only array).
     #[getter]
-    fn initial_angles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn initial_angles<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray1<f64>>> {
         ro_array(py, self.inner.initial_angles())
     }
     /// Number of links.
@@ -233,7 +292,7 @@ impl PyChain {
     #[allow(clippy::type_complexity)]
     fn __reduce__<'py>(
         slf: &Bound<'py, Self>,
-    ) -> PyResult<(
+    ) -> Result<(
         Bound<'py, PyAny>,
         (
             Bound<'py, PyArray1<f64>>,

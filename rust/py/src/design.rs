@@ -2,17 +2,14 @@
 //! Convert, release the GIL, map errors; the core computes.
 
 use chainstiff_core::buckling::sensitivity::{self, GradientsOut};
-use chainstiff_core::buckling::{OnInvalid, RowError};
-use chainstiff_core::Error;
+use chainstiff_core::buckling::OnInvalid;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 
+use crate::chain::ChainArg;
+use crate::convert::{arr2, opt_index_arg, opt_int_arg, shape_str, Opt};
+use crate::errors::{invalid, Result};
 use crate::run::{self, Work};
-
-use crate::chain::PyChain;
-use crate::convert::{arr2, opt_index_arg, opt_int_arg, shape_str};
-use crate::errors::{invalid, to_py, ConvergenceError};
 
 type Grad1<'py> = (
     f64,
@@ -30,28 +27,14 @@ type GradB<'py> = (
 /// ``(force, d_lengths, d_stiffness, degenerate)`` of a straight chain.
 /// See ``chainstiff.critical_force(chain, gradient=True)``.
 #[pyfunction]
-fn critical_force_gradient<'py>(
-    py: Python<'py>,
-    chain: &Bound<'py, PyAny>,
-) -> PyResult<Grad1<'py>> {
-    let c = chain.cast::<PyChain>().map_err(|_| {
-        PyTypeError::new_err(format!(
-            "chain must be a chainstiff.Chain, got {}",
-            chain
-                .get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_else(|_| "?".into())
-        ))
-    })?;
-    let inner = &c.get().inner;
+fn critical_force_gradient<'py>(py: Python<'py>, chain: ChainArg<'py>) -> Result<Grad1<'py>> {
+    let inner = &chain.get().inner;
     let (l, k) = (inner.lengths(), inner.stiffness());
     let g = if inner.n() <= 64 {
         sensitivity::critical_force_gradient(l, k)
     } else {
         py.detach(|| sensitivity::critical_force_gradient(l, k))
-    }
-    .map_err(to_py)?;
+    }?;
     Ok((
         g.force,
         PyArray1::from_vec(py, g.d_lengths),
@@ -60,29 +43,20 @@ fn critical_force_gradient<'py>(
     ))
 }
 
-fn row_err(e: RowError) -> PyErr {
-    let msg = e.to_string();
-    match e.error {
-        Error::InvalidInput { .. } => invalid(msg),
-        Error::NoConvergence { .. } => ConvergenceError::new_err(msg),
-        other => to_py(other),
-    }
-}
-
 /// ``(F (B,), dL (B, n), dk (B, n), degenerate (B,))`` for rows ``start..stop`` of the
 /// ``(B, n)`` arrays. See ``chainstiff.critical_forces(..., gradient=True)``.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", start=None, stop=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid=Opt(OnInvalid::Raise), start=None, stop=None))]
 fn critical_force_gradients<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
     threads: Option<&Bound<'py, PyAny>>,
-    on_invalid: &str,
+    on_invalid: Opt<OnInvalid>,
     start: Option<&Bound<'py, PyAny>>,
     stop: Option<&Bound<'py, PyAny>>,
-) -> PyResult<GradB<'py>> {
-    let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
+) -> Result<GradB<'py>> {
+    let oi = on_invalid.0;
     let threads = crate::pool::check_threads(opt_int_arg(threads, "threads")?)?;
     let start = opt_index_arg(start, "start", 0)?;
     let stop = match stop {
@@ -125,8 +99,7 @@ fn critical_force_gradients<'py>(
             degenerate: &mut dg,
         };
         sensitivity::critical_force_gradients(ls, ks, n, out, oi, start)
-    })?
-    .map_err(row_err)?;
+    })??;
     let shape = [b, n];
     let dl = PyArray1::from_vec(py, dl).reshape(shape)?;
     let dk = PyArray1::from_vec(py, dk).reshape(shape)?;
@@ -138,22 +111,20 @@ fn critical_force_gradients<'py>(
     ))
 }
 
-fn vec1(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-    let v: Vec<f64> = a
-        .extract()
-        .map_err(|_| invalid(format!("{name} must be a 1-D float array")))?;
-    Ok(v)
+fn vec1(a: &Bound<'_, PyAny>, name: &str) -> Result<Vec<f64>> {
+    a.extract()
+        .map_err(|_| invalid(format!("{name} must be a 1-D float array")))
 }
 
 /// ``log det W(x)`` of the stiffness-allocation barrier, or ``None`` outside the feasible set
 /// (used by ``optimize_stiffness``; O(n)).
 #[pyfunction]
-fn barrier_logdet(lengths: &Bound<'_, PyAny>, x: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+fn barrier_logdet(lengths: &Bound<'_, PyAny>, x: &Bound<'_, PyAny>) -> Result<Option<f64>> {
     let (l, x) = (vec1(lengths, "lengths")?, vec1(x, "x")?);
     if l.len() < 2 || x.len() != l.len() {
         return Err(invalid("lengths and x must have the same length >= 2"));
     }
-    sensitivity::barrier_logdet(&l, &x).map_err(to_py)
+    Ok(sensitivity::barrier_logdet(&l, &x)?)
 }
 
 /// ``(log det W, M)`` of the stiffness-allocation barrier at ``x`` (``M`` an ``(n, n)``
@@ -163,15 +134,13 @@ fn barrier_matrix<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     x: &Bound<'py, PyAny>,
-) -> PyResult<Option<(f64, Bound<'py, PyArray2<f64>>)>> {
+) -> Result<Option<(f64, Bound<'py, PyArray2<f64>>)>> {
     let (l, x) = (vec1(lengths, "lengths")?, vec1(x, "x")?);
     if l.len() < 2 || x.len() != l.len() {
         return Err(invalid("lengths and x must have the same length >= 2"));
     }
     let n = l.len();
-    let r = py
-        .detach(|| sensitivity::barrier_matrix(&l, &x))
-        .map_err(to_py)?;
+    let r = py.detach(|| sensitivity::barrier_matrix(&l, &x))?;
     match r {
         None => Ok(None),
         Some((ld, m)) => Ok(Some((ld, PyArray1::from_vec(py, m).reshape([n, n])?))),

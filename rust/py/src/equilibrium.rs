@@ -1,24 +1,22 @@
 //! Bindings of equilibria, force control, tip stiffness and force-deflection curves
-//! (`chainstiff_core::equilibrium`). Thin: convert, release the GIL, map errors. The Python
-//! layer (`chainstiff._equilibrium`) builds the result objects from the tuples returned here.
+//! (`chainstiff_core::equilibrium`). Thin: convert, release the GIL, map errors; the result
+//! objects are built in [`crate::results`].
 
-use chainstiff_core::equilibrium::{
-    self as eq, curve::Curve, events::Event, CurveOptions, Equilibrium, Follow, GridOptions,
-};
-use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyUntypedArrayMethods};
+use chainstiff_core::equilibrium::{self as eq, CurveOptions, Follow, GridOptions};
+use chainstiff_core::options::Named;
+use numpy::{PyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
 
-use crate::chain::PyChain;
-use crate::convert::{arr2, check_bytes, opt_int_arg, vec1};
-use crate::errors::{invalid, to_py};
+use crate::chain::ChainArg;
+use crate::convert::{arr2, check_bytes, opt_int_arg, vec1, Opt};
+use crate::errors::{invalid, Result};
+use crate::results;
 use crate::run::{self, Work};
 
-type Arr1<'py> = Bound<'py, PyArray1<f64>>;
 type Arr2<'py> = Bound<'py, PyArray2<f64>>;
 
-fn grid_opts(grid: Option<&Bound<'_, PyAny>>, span: f64) -> PyResult<GridOptions> {
+/// The grid options, checked once here (`grid >= 3`).
+pub fn grid_opts(grid: Option<&Bound<'_, PyAny>>, span: f64) -> Result<GridOptions> {
     let grid = match opt_int_arg(grid, "grid")? {
         None => None,
         Some(g) if g < 3 => return Err(invalid(format!("grid must be >= 3, got {g}"))),
@@ -27,116 +25,72 @@ fn grid_opts(grid: Option<&Bound<'_, PyAny>>, span: f64) -> PyResult<GridOptions
     Ok(GridOptions { grid, span })
 }
 
-fn mat2<'py, M: std::ops::Index<(usize, usize), Output = f64>>(
-    py: Python<'py>,
-    m: &M,
-) -> Arr2<'py> {
-    Array2::from_shape_fn((2, 2), |(i, j)| m[(i, j)]).into_pyarray(py)
-}
-
-/// `(angles, fx, fy, energy, kind, label, dx, dy, tip_stiffness)`.
-fn eq_tuple<'py>(py: Python<'py>, e: &Equilibrium) -> PyResult<Bound<'py, PyTuple>> {
-    (
-        PyArray1::from_slice(py, &e.q),
-        e.f.x,
-        e.f.y,
-        e.energy,
-        e.kind.as_str(),
-        e.label.as_str(),
-        e.dx,
-        e.dy,
-        mat2(py, &e.tip_stiffness),
-    )
-        .into_pyobject(py)
-}
-
-/// `(kind, index, dx, axial_load, stiffness_before, stiffness_after, angles_before,
-/// angles_after, label_before, label_after)`.
-fn ev_tuple<'py>(py: Python<'py>, e: &Event) -> PyResult<Bound<'py, PyTuple>> {
-    (
-        e.kind.as_str(),
-        e.index,
-        e.dx,
-        e.axial_load,
-        e.stiffness_before,
-        e.stiffness_after,
-        PyArray1::from_slice(py, &e.q_before),
-        PyArray1::from_slice(py, &e.q_after),
-        e.label_before.as_str(),
-        e.label_after.as_str(),
-    )
-        .into_pyobject(py)
-}
-
-/// Equilibria at the tip displacement `(dx, dy)`: list of tuples
-/// `(angles, fx, fy, energy, kind, label, dx, dy, tip_stiffness)`, lowest energy first.
+/// Equilibria at the tip displacement `(dx, dy)`: a list of `chainstiff.Equilibrium`,
+/// lowest energy first.
 #[pyfunction]
 #[pyo3(signature = (chain, dx, dy=0.0, grid=None, span=std::f64::consts::PI))]
 fn equilibria<'py>(
     py: Python<'py>,
-    chain: &PyChain,
+    chain: ChainArg<'py>,
     dx: f64,
     dy: f64,
     grid: Option<&Bound<'py, PyAny>>,
     span: f64,
-) -> PyResult<Vec<Bound<'py, PyTuple>>> {
+) -> Result<Vec<Bound<'py, PyAny>>> {
     let opts = grid_opts(grid, span)?;
-    let c = chain.inner.clone();
+    let c = chain.get().inner.clone();
     // A grid search over n - 2 angles: milliseconds and up, except for two links.
     let work = if c.n() <= 2 { Work::Short } else { Work::Long };
-    let eqs =
-        run::owned(py, work, None, move || eq::equilibria(&c, dx, dy, &opts))?.map_err(to_py)?;
-    eqs.iter().map(|e| eq_tuple(py, e)).collect()
+    let eqs = run::owned(py, work, None, move || eq::equilibria(&c, dx, dy, &opts))??;
+    eqs.iter().map(|e| results::equilibrium(py, e)).collect()
 }
 
-/// Force-controlled equilibrium: a tuple like [`equilibria`]'s entries.
+/// Force-controlled equilibrium: a `chainstiff.Equilibrium`.
 #[pyfunction]
 #[pyo3(signature = (chain, fx, fy, start=None))]
 fn equilibrium_under_force<'py>(
     py: Python<'py>,
-    chain: &PyChain,
+    chain: ChainArg<'py>,
     fx: f64,
     fy: f64,
     start: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyTuple>> {
+) -> Result<Bound<'py, PyAny>> {
     let start = match start {
         Some(s) if !s.is_none() => Some(vec1(s, "start")?),
         _ => None,
     };
-    let c = chain.inner.clone();
+    let c = chain.get().inner.clone();
     // Newton: up to 100 dense n x n solves.
     let work = Work::from_cost_ns(50.0 * cube(c.n()) + 2e3);
     let e = run::owned(py, work, None, move || {
         eq::equilibrium_under_force(&c, fx, fy, start.as_deref())
-    })?
-    .map_err(to_py)?;
-    eq_tuple(py, &e)
+    })??;
+    results::equilibrium(py, &e)
 }
 
 /// `dF / d tip` (2, 2) at `angles` under `(fx, fy)`.
 #[pyfunction]
 fn tip_stiffness<'py>(
     py: Python<'py>,
-    chain: &PyChain,
+    chain: ChainArg<'py>,
     angles: &Bound<'py, PyAny>,
     fx: f64,
     fy: f64,
-) -> PyResult<Arr2<'py>> {
+) -> Result<Arr2<'py>> {
     let q = vec1(angles, "angles")?;
-    let c = chain.inner.clone();
+    let c = chain.get().inner.clone();
     // One dense (n + 2) x (n + 2) KKT solve.
     let work = Work::from_cost_ns(cube(c.n() + 2) + 1e3);
-    let m =
-        run::owned(py, work, None, move || eq::tip_stiffness(&c, &q, fx, fy))?.map_err(to_py)?;
-    Ok(mat2(py, &m))
+    let m = run::owned(py, work, None, move || eq::tip_stiffness(&c, &q, fx, fy))??;
+    Ok(results::mat2(py, &m))
 }
 
-fn curve_opts(
+pub fn curve_opts(
     grid: Option<&Bound<'_, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
-) -> PyResult<CurveOptions> {
+) -> Result<CurveOptions> {
     Ok(CurveOptions {
         grid: grid_opts(grid, span)?,
         quasi_ratio,
@@ -161,72 +115,37 @@ fn curve_cost(b: usize, m: usize, n: usize, follow: Follow) -> f64 {
 
 /// `MemoryError` before computing `b` curves of `m` points of `n` links that cannot be held
 /// (about `n + 8` floats per point, in the core and again in the returned arrays).
-fn check_curve_bytes(b: usize, m: usize, n: usize) -> PyResult<()> {
+fn check_curve_bytes(b: usize, m: usize, n: usize) -> Result<()> {
     let bytes = 2 * (b as u128) * (m as u128) * (n as u128 + 8) * 8;
     check_bytes("the force-deflection curves", n, bytes)
 }
 
-fn parse_follow(follow: &str) -> PyResult<Follow> {
-    Follow::parse(follow).map_err(to_py)
-}
-
-/// `(dx, dy, fx, fy, energy, angles, stiffness, stable, labels, events)`.
-fn curve_tuple<'py>(py: Python<'py>, c: &Curve, n: usize) -> PyResult<Bound<'py, PyTuple>> {
-    let p = &c.points;
-    let col = |f: &dyn Fn(&eq::curve::CurvePoint) -> f64| -> Arr1<'py> {
-        PyArray1::from_iter(py, p.iter().map(f))
-    };
-    let angles = Array2::from_shape_fn((p.len(), n), |(i, j)| p[i].q[j]).into_pyarray(py);
-    let stable: Vec<bool> = p.iter().map(|x| x.stable).collect();
-    let labels: Vec<&str> = p.iter().map(|x| x.label.as_str()).collect();
-    let events = c
-        .events
-        .iter()
-        .map(|e| ev_tuple(py, e))
-        .collect::<PyResult<Vec<_>>>()?;
-    (
-        col(&|x| x.dx),
-        col(&|x| x.dy),
-        col(&|x| x.f.x),
-        col(&|x| x.f.y),
-        col(&|x| x.energy),
-        angles,
-        col(&|x| x.stiffness),
-        PyArray1::from_vec(py, stable),
-        labels,
-        events,
-    )
-        .into_pyobject(py)
-}
-
-/// Force-deflection curve: `(dx, dy, fx, fy, energy, angles, stiffness, stable, labels,
-/// events)` with events as tuples (see `ev_tuple`).
+/// Force-deflection curve: a `chainstiff.Curve`.
 #[pyfunction]
-#[pyo3(signature = (chain, dx_values, follow="stable", dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05))]
+#[pyo3(signature = (chain, dx_values, follow=Opt(Follow::Stable), dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05))]
 #[allow(clippy::too_many_arguments)]
 fn force_deflection<'py>(
     py: Python<'py>,
-    chain: &PyChain,
+    chain: ChainArg<'py>,
     dx_values: &Bound<'py, PyAny>,
-    follow: &str,
+    follow: Opt<Follow>,
     dy: f64,
     grid: Option<&Bound<'py, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
-) -> PyResult<Bound<'py, PyTuple>> {
-    let follow = parse_follow(follow)?;
+) -> Result<Bound<'py, PyAny>> {
+    let follow = follow.0;
     let opts = curve_opts(grid, span, quasi_ratio, quasi_window)?;
     let dxs = vec1(dx_values, "dx_values")?;
-    let c = chain.inner.clone();
+    let c = chain.get().inner.clone();
     let (n, m) = (c.n(), dxs.len());
     check_curve_bytes(1, m, n)?;
     let work = Work::from_cost_ns(curve_cost(1, m, n, follow));
     let curve = run::owned(py, work, None, move || {
         eq::force_deflection(&c, &dxs, follow, dy, &opts)
-    })?
-    .map_err(to_py)?;
-    curve_tuple(py, &curve, chain.inner.n())
+    })??;
+    results::curve(py, &curve, n, follow.name())
 }
 
 fn rows(a: &numpy::PyReadonlyArray2<'_, f64>) -> Vec<Vec<f64>> {
@@ -237,10 +156,9 @@ fn rows(a: &numpy::PyReadonlyArray2<'_, f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Batch of curves: `(dx, dy, fx, fy, energy, angles, stiffness, stable, labels, events)` with
-/// `(B, m)` arrays (angles `(B, m, n)`), labels and events as lists per chain.
+/// Batch of curves: a `chainstiff.Curves`.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, initial_angles, dx_values, follow="stable", dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05))]
+#[pyo3(signature = (lengths, stiffness, initial_angles, dx_values, follow=Opt(Follow::Stable), dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05))]
 #[allow(clippy::too_many_arguments)]
 fn force_deflection_curves<'py>(
     py: Python<'py>,
@@ -248,14 +166,14 @@ fn force_deflection_curves<'py>(
     stiffness: &Bound<'py, PyAny>,
     initial_angles: Option<&Bound<'py, PyAny>>,
     dx_values: &Bound<'py, PyAny>,
-    follow: &str,
+    follow: Opt<Follow>,
     dy: f64,
     grid: Option<&Bound<'py, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
-) -> PyResult<Bound<'py, PyTuple>> {
-    let follow = parse_follow(follow)?;
+) -> Result<Bound<'py, PyAny>> {
+    let follow = follow.0;
     let opts = curve_opts(grid, span, quasi_ratio, quasi_window)?;
     let l = arr2(lengths, "lengths")?;
     let k = arr2(stiffness, "stiffness")?;
@@ -282,6 +200,7 @@ fn force_deflection_curves<'py>(
         _ => None,
     };
     let dxs = vec1(dx_values, "dx_values")?;
+    let dxs_out = dxs.clone();
     let m = dxs.len();
     check_curve_bytes(b, m, n)?;
     let (lr, kr) = (rows(&l), rows(&k));
@@ -291,41 +210,9 @@ fn force_deflection_curves<'py>(
     };
     let curves = run::owned(py, work, None, move || {
         eq::force_deflection_curves(&lr, &kr, q0.as_deref(), &dxs, follow, dy, &opts)
-    })?
-    .map_err(to_py)?;
-    let grid2 = |f: &dyn Fn(&eq::curve::CurvePoint) -> f64| -> Arr2<'py> {
-        Array2::from_shape_fn((b, m), |(i, j)| f(&curves[i].points[j])).into_pyarray(py)
-    };
-    let angles: Bound<'py, PyArray3<f64>> =
-        Array3::from_shape_fn((b, m, n), |(i, j, s)| curves[i].points[j].q[s]).into_pyarray(py);
-    let stable =
-        Array2::from_shape_fn((b, m), |(i, j)| curves[i].points[j].stable).into_pyarray(py);
-    let labels: Vec<Vec<&str>> = curves
-        .iter()
-        .map(|c| c.points.iter().map(|p| p.label.as_str()).collect())
-        .collect();
-    let events = curves
-        .iter()
-        .map(|c| {
-            c.events
-                .iter()
-                .map(|e| ev_tuple(py, e))
-                .collect::<PyResult<Vec<_>>>()
-        })
-        .collect::<PyResult<Vec<_>>>()?;
-    (
-        grid2(&|x| x.dx),
-        grid2(&|x| x.dy),
-        grid2(&|x| x.f.x),
-        grid2(&|x| x.f.y),
-        grid2(&|x| x.energy),
-        angles,
-        grid2(&|x| x.stiffness),
-        stable,
-        labels,
-        events,
-    )
-        .into_pyobject(py)
+    })??;
+    let all: Vec<_> = curves.iter().map(Some).collect();
+    results::curves(py, &all, (m, n), &|_, j| dxs_out[j], follow.name())
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -12,6 +12,7 @@ mod design;
 mod equilibrium;
 mod errors;
 mod pool;
+mod results;
 mod run;
 mod sweep;
 
@@ -36,6 +37,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     equilibrium::register(m)?;
     sweep::register(m)?;
     m.add("MAX_THREADS", pool::MAX_THREADS)?;
+    convert::register_options(m)?;
     design::register(m)?;
     Ok(())
 }

@@ -25,7 +25,7 @@ use pyo3::exceptions::PyOSError;
 use pyo3::prelude::*;
 use rayon::ThreadPool;
 
-use crate::errors::invalid;
+use crate::errors::{invalid, Result};
 
 /// Largest accepted `threads=`; larger values are an `InvalidInputError` (the results never
 /// depend on the thread count, so a larger pool only costs start-up time and memory).
@@ -65,7 +65,7 @@ pub fn default_threads() -> usize {
 }
 
 /// Validates a `threads=` argument (`None` or `1..=MAX_THREADS`).
-pub fn check_threads(threads: Option<i64>) -> PyResult<Option<usize>> {
+pub fn check_threads(threads: Option<i64>) -> Result<Option<usize>> {
     match threads {
         None => Ok(None),
         Some(t) if (1..=MAX_THREADS as i64).contains(&t) => Ok(Some(t as usize)),

@@ -6,27 +6,19 @@
 use chainstiff_core::buckling::loads::{self, FirstModes, Policy};
 use chainstiff_core::buckling::{self, Method, OnInvalid, RowError};
 use chainstiff_core::equilibrium::rows::force_deflection_rows;
-use chainstiff_core::equilibrium::{CurveOptions, Follow, GridOptions};
-use chainstiff_core::Error;
-use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
+use chainstiff_core::equilibrium::Follow;
+use chainstiff_core::options::Named;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::{PyList, PyTuple};
+use pyo3::types::{PyList, PyString, PyTuple};
 
-use crate::convert::{arr2, opt_index_arg, opt_int_arg, shape_str};
-use crate::errors::{invalid, to_py, ConvergenceError};
+use crate::convert::{arr2, opt_index_arg, opt_int_arg, shape_str, Opt};
+use crate::equilibrium::curve_opts;
+use crate::errors::{invalid, Result};
 use crate::pool;
+use crate::results;
 use crate::run::{self, Work};
-
-fn row_err(e: RowError) -> PyErr {
-    let msg = e.to_string();
-    match e.error {
-        Error::InvalidInput { .. } => invalid(msg),
-        Error::NoConvergence { .. } => ConvergenceError::new_err(msg),
-        Error::Unreachable { .. } => crate::errors::UnreachableError::new_err(msg),
-        other => to_py(other),
-    }
-}
 
 /// How a batch over `values` inputs of about `ns_each` nanoseconds each is run: always on the
 /// pool (the batch is parallel), interruptible when long (the loops poll between rows).
@@ -37,21 +29,23 @@ fn batch_work(values: usize, ns_each: f64) -> Work {
     }
 }
 
-fn policy_of(on_invalid: &str) -> PyResult<Policy> {
-    if on_invalid == "collect" {
+/// The batch policy: the public `on_invalid` options, or `"collect"` (the sweep's own: NaN
+/// for every failing row, all errors returned).
+fn policy_of(on_invalid: &Bound<'_, PyAny>) -> Result<Policy> {
+    if on_invalid
+        .cast::<PyString>()
+        .is_ok_and(|s| s.to_cow().is_ok_and(|s| s == "collect"))
+    {
         return Ok(Policy::Collect);
     }
-    on_invalid
-        .parse::<OnInvalid>()
-        .map(Policy::Batch)
-        .map_err(to_py)
+    Ok(Policy::Batch(on_invalid.extract::<Opt<OnInvalid>>()?.0))
 }
 
 /// Row-major slices of two `(B, n)` arrays of the same shape.
 fn pair<'a>(
     l: &'a PyReadonlyArray2<'_, f64>,
     k: &'a PyReadonlyArray2<'_, f64>,
-) -> PyResult<(&'a [f64], &'a [f64], usize, usize)> {
+) -> Result<(&'a [f64], &'a [f64], usize, usize)> {
     if l.shape() != k.shape() {
         return Err(invalid(format!(
             "stiffness must have the shape of lengths {}, got {}",
@@ -77,16 +71,16 @@ fn errors_list<'py>(py: Python<'py>, errs: &[RowError]) -> PyResult<Bound<'py, P
 
 /// Critical forces of the rows of ``(B, n)`` arrays; errors name row ``row_offset + b``.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid="raise", row_offset=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid=Opt(OnInvalid::Raise), row_offset=None))]
 fn critical_forces_at<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
     threads: Option<&Bound<'py, PyAny>>,
-    on_invalid: &str,
+    on_invalid: Opt<OnInvalid>,
     row_offset: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let oi: OnInvalid = on_invalid.parse().map_err(to_py)?;
+) -> Result<Bound<'py, PyArray1<f64>>> {
+    let oi = on_invalid.0;
     let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
     let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
@@ -94,8 +88,7 @@ fn critical_forces_at<'py>(
     let mut out = vec![0.0; rows];
     run::borrowed(py, batch_work(ls.len(), 20.0), threads, || {
         buckling::critical_forces(ls, ks, n, &mut out, oi, row_offset)
-    })?
-    .map_err(row_err)?;
+    })??;
     Ok(PyArray1::from_vec(py, out))
 }
 
@@ -104,7 +97,7 @@ fn critical_forces_at<'py>(
 /// None, errors [(row, message)])``. ``on_invalid`` is ``"raise"``, ``"nan"`` or
 /// ``"collect"`` (NaN for every failing row, all errors returned).
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, count=None, first_mode=false, threads=None, on_invalid="raise", row_offset=None, method="banded"))]
+#[pyo3(signature = (lengths, stiffness, count=None, first_mode=false, threads=None, on_invalid=None, row_offset=None, method=Opt(Method::Banded)))]
 #[allow(clippy::too_many_arguments)]
 fn buckling_loads<'py>(
     py: Python<'py>,
@@ -113,14 +106,14 @@ fn buckling_loads<'py>(
     count: Option<&Bound<'py, PyAny>>,
     first_mode: bool,
     threads: Option<&Bound<'py, PyAny>>,
-    on_invalid: &str,
+    on_invalid: Option<&Bound<'py, PyAny>>,
     row_offset: Option<&Bound<'py, PyAny>>,
-    method: &str,
-) -> PyResult<Bound<'py, PyTuple>> {
-    let policy = policy_of(on_invalid)?;
+    method: Opt<Method>,
+) -> Result<Bound<'py, PyTuple>> {
+    let policy = on_invalid.map_or(Ok(Policy::Batch(OnInvalid::Raise)), policy_of)?;
     let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
     let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
-    let method: Method = method.parse().map_err(to_py)?;
+    let method = method.0;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
     let (ls, ks, rows, n) = pair(&l, &k)?;
     let count = opt_int_arg(count, "count")?.unwrap_or(1);
@@ -131,14 +124,13 @@ fn buckling_loads<'py>(
         )));
     }
     let count = count as usize;
-    let mut out =
-        chainstiff_core::alloc::try_filled("loads", n, rows * count, 0.0).map_err(to_py)?;
+    let mut out = chainstiff_core::alloc::try_filled("loads", n, rows * count, 0.0)?;
     let (mut label, mut hw, mut signs, mut angles) = if first_mode {
         (
-            chainstiff_core::alloc::try_filled("labels", n, rows, 0u8).map_err(to_py)?,
-            chainstiff_core::alloc::try_filled("half-waves", n, rows, 0u32).map_err(to_py)?,
-            chainstiff_core::alloc::try_filled("signs", n, rows * n, 0u8).map_err(to_py)?,
-            chainstiff_core::alloc::try_filled("mode angles", n, rows * n, 0.0).map_err(to_py)?,
+            chainstiff_core::alloc::try_filled("labels", n, rows, 0u8)?,
+            chainstiff_core::alloc::try_filled("half-waves", n, rows, 0u32)?,
+            chainstiff_core::alloc::try_filled("signs", n, rows * n, 0u8)?,
+            chainstiff_core::alloc::try_filled("mode angles", n, rows * n, 0.0)?,
         )
     } else {
         (Vec::new(), Vec::new(), Vec::new(), Vec::new())
@@ -154,8 +146,7 @@ fn buckling_loads<'py>(
         loads::buckling_loads(
             ls, ks, n, count, method, &mut out, first, policy, row_offset,
         )
-    })?
-    .map_err(row_err)?;
+    })??;
     let shape_err = |e: numpy::ndarray::ShapeError| invalid(format!("internal shape error: {e}"));
     let loads_arr = Array2::from_shape_vec((rows, count), out)
         .map_err(shape_err)?
@@ -168,7 +159,7 @@ fn buckling_loads<'py>(
         let angles = Array2::from_shape_vec((rows, n), angles)
             .map_err(shape_err)?
             .into_pyarray(py);
-        (
+        Ok((
             loads_arr,
             PyArray1::from_vec(py, label),
             PyArray1::from_vec(py, hw),
@@ -176,9 +167,9 @@ fn buckling_loads<'py>(
             angles,
             errors,
         )
-            .into_pyobject(py)
+            .into_pyobject(py)?)
     } else {
-        (
+        Ok((
             loads_arr,
             py.None(),
             py.None(),
@@ -186,17 +177,15 @@ fn buckling_loads<'py>(
             py.None(),
             errors,
         )
-            .into_pyobject(py)
+            .into_pyobject(py)?)
     }
 }
 
-type Arr2<'py> = Bound<'py, PyArray2<f64>>;
-
-/// Curves of rows with a shared ``(m,)`` or per-row ``(B, m)`` sweep: the tuple of
-/// ``force_deflection_curves`` followed by ``ok`` (``(B,)`` bool: row computed) and the
-/// collected errors ``[(row, message)]``. Rows left out have NaN values and no events.
+/// Curves of rows with a shared ``(m,)`` or per-row ``(B, m)`` sweep: ``(curves, ok,
+/// errors)``, a ``chainstiff.Curves``, ``(B,)`` bools (row computed) and the collected errors
+/// ``[(row, message)]``. Rows left out have NaN values and no events.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, initial_angles, dx_values, follow="stable", dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05, threads=None, on_invalid="raise", row_offset=None))]
+#[pyo3(signature = (lengths, stiffness, initial_angles, dx_values, follow=Opt(Follow::Stable), dy=0.0, grid=None, span=std::f64::consts::PI, quasi_ratio=5.0, quasi_window=0.05, threads=None, on_invalid=None, row_offset=None))]
 #[allow(clippy::too_many_arguments)]
 fn force_deflection_rows_at<'py>(
     py: Python<'py>,
@@ -204,29 +193,19 @@ fn force_deflection_rows_at<'py>(
     stiffness: &Bound<'py, PyAny>,
     initial_angles: Option<&Bound<'py, PyAny>>,
     dx_values: &Bound<'py, PyAny>,
-    follow: &str,
+    follow: Opt<Follow>,
     dy: f64,
     grid: Option<&Bound<'py, PyAny>>,
     span: f64,
     quasi_ratio: f64,
     quasi_window: f64,
     threads: Option<&Bound<'py, PyAny>>,
-    on_invalid: &str,
+    on_invalid: Option<&Bound<'py, PyAny>>,
     row_offset: Option<&Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyTuple>> {
-    let follow = Follow::parse(follow).map_err(to_py)?;
-    let grid = match opt_int_arg(grid, "grid")? {
-        None => None,
-        Some(g) if g < 3 => return Err(invalid(format!("grid must be >= 3, got {g}"))),
-        Some(g) => Some(g as usize),
-    };
-    let opts = CurveOptions {
-        grid: GridOptions { grid, span },
-        quasi_ratio,
-        quasi_window,
-        ..CurveOptions::default()
-    };
-    let policy = policy_of(on_invalid)?;
+) -> Result<Bound<'py, PyTuple>> {
+    let follow = follow.0;
+    let opts = curve_opts(grid, span, quasi_ratio, quasi_window)?;
+    let policy = on_invalid.map_or(Ok(Policy::Batch(OnInvalid::Raise)), policy_of)?;
     let threads = pool::check_threads(opt_int_arg(threads, "threads")?)?;
     let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
     let (l, k) = (arr2(lengths, "lengths")?, arr2(stiffness, "stiffness")?);
@@ -265,67 +244,12 @@ fn force_deflection_rows_at<'py>(
         force_deflection_rows(
             ls, ks, q0s, n, dxs, m, per_row, follow, dy, &opts, policy, row_offset,
         )
-    })?
-    .map_err(row_err)?;
-    let point = |i: usize, j: usize| curves[i].as_ref().map(|c| &c.points[j]);
-    let grid2 = |f: &dyn Fn(&chainstiff_core::equilibrium::curve::CurvePoint) -> f64| -> Arr2<'py> {
-        Array2::from_shape_fn((b, m), |(i, j)| point(i, j).map_or(f64::NAN, f)).into_pyarray(py)
-    };
-    let dx_out = Array2::from_shape_fn((b, m), |(i, j)| match point(i, j) {
-        Some(p) => p.dx,
-        None => dxs[if per_row { i * m + j } else { j }],
-    })
-    .into_pyarray(py);
-    let angles = Array3::from_shape_fn((b, m, n), |(i, j, s)| {
-        point(i, j).map_or(f64::NAN, |p| p.q[s])
-    })
-    .into_pyarray(py);
-    let stable = Array2::from_shape_fn((b, m), |(i, j)| point(i, j).is_some_and(|p| p.stable))
-        .into_pyarray(py);
-    let labels: Vec<Vec<&str>> = (0..b)
-        .map(|i| {
-            (0..m)
-                .map(|j| point(i, j).map_or("", |p| p.label.as_str()))
-                .collect()
-        })
-        .collect();
-    let events = PyList::empty(py);
-    for c in &curves {
-        let evs = PyList::empty(py);
-        if let Some(c) = c {
-            for e in &c.events {
-                evs.append((
-                    e.kind.as_str(),
-                    e.index,
-                    e.dx,
-                    e.axial_load,
-                    e.stiffness_before,
-                    e.stiffness_after,
-                    PyArray1::from_slice(py, &e.q_before),
-                    PyArray1::from_slice(py, &e.q_after),
-                    e.label_before.as_str(),
-                    e.label_after.as_str(),
-                ))?;
-            }
-        }
-        events.append(evs)?;
-    }
+    })??;
+    let rows: Vec<_> = curves.iter().map(Option::as_ref).collect();
+    let dx_of = |i: usize, j: usize| dxs[if per_row { i * m + j } else { j }];
+    let out = results::curves(py, &rows, (m, n), &dx_of, follow.name())?;
     let ok: Vec<bool> = curves.iter().map(|c| c.is_some()).collect();
-    (
-        dx_out,
-        grid2(&|x| x.dy),
-        grid2(&|x| x.f.x),
-        grid2(&|x| x.f.y),
-        grid2(&|x| x.energy),
-        angles,
-        grid2(&|x| x.stiffness),
-        stable,
-        labels,
-        events,
-        PyArray1::from_vec(py, ok),
-        errors_list(py, &errs)?,
-    )
-        .into_pyobject(py)
+    Ok((out, PyArray1::from_vec(py, ok), errors_list(py, &errs)?).into_pyobject(py)?)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -75,7 +75,13 @@ pub struct Banded {
     found: Vec<f64>,
 }
 
-fn fail(n: usize, iterations: usize, what: &str) -> Error {
+/// A step of the solver that broke down (no iteration cap was reached).
+fn fail(n: usize, what: &str) -> Error {
+    Error::breakdown("banded", format!("chain of {n} links: {what}"))
+}
+
+/// The iteration ran through its cap of `iterations` steps.
+fn unconverged(n: usize, iterations: usize, what: &str) -> Error {
     Error::NoConvergence {
         method: "banded",
         iterations,
@@ -133,7 +139,7 @@ impl Banded {
     fn count(&self, s: f64) -> Result<usize> {
         self.tgk
             .count(s)
-            .ok_or_else(|| fail(self.tgk.m() + 1, 0, "overflow in the Sturm sweep"))
+            .ok_or_else(|| fail(self.tgk.m() + 1, "overflow in the Sturm sweep"))
     }
 
     /// The `j`-th load (0-based) given a bracket `count(lo) <= j < count(hi)`, starting at
@@ -163,7 +169,7 @@ impl Banded {
             let ev = self
                 .tgk
                 .eval(x)
-                .ok_or_else(|| fail(n, it, "overflow in the Sturm sweep"))?;
+                .ok_or_else(|| fail(n, &format!("overflow in the Sturm sweep (iteration {it})")))?;
             if ev.count <= j {
                 lo = lo.max(x);
             } else {
@@ -207,7 +213,7 @@ impl Banded {
             delta *= 8.0;
             x = mid(lo, hi);
         }
-        Err(fail(
+        Err(unconverged(
             n,
             MAX_ITER,
             &format!("Laguerre/bisection for load {j} (bracket [{lo:.6e}, {hi:.6e}])"),
@@ -221,17 +227,15 @@ impl Banded {
         if r.0 > 0.0 || j < zeros {
             return Ok(r);
         }
-        Err(Error::NoConvergence {
-            method: "banded",
-            iterations: 0,
-            residual: f64::NAN,
-            hint: format!(
+        Err(Error::breakdown(
+            "banded",
+            format!(
                 "load {j} of a chain of {} links is below the resolution of the banded \
                  iteration (upper bound {:.3e}); buckling_modes computes it by dqds",
                 self.tgk.m() + 1,
                 self.tgk.upper
             ),
-        })
+        ))
     }
 
     /// Critical force of the chain, reusing this workspace (the input is validated: an
@@ -329,7 +333,7 @@ pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Buck
         let mut mode = if load == 0.0 {
             // the solver puts exactly (passive joints - 1) loads at zero, one per closed form
             if !sh.exact_mechanism_mode(lengths, stiffness, j) {
-                return Err(fail(n, 0, "a mechanism mode vanished"));
+                return Err(fail(n, "a mechanism mode vanished"));
             }
             joint_angles(lengths, &sh.x, &mut q);
             make_mode(lengths, stiffness, q.clone(), None, load, j == 0)
@@ -354,7 +358,7 @@ pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Buck
                     break;
                 }
             }
-            best.ok_or_else(|| fail(n, 4, "the mode shape did not converge"))?
+            best.ok_or_else(|| unconverged(n, 4, "the mode shape"))?
         };
         if (mode.energy_factor - load).abs() > 1e-12 * load || !mode.energy_factor.is_finite() {
             mode.energy_factor = load;
@@ -535,13 +539,16 @@ impl Shapes {
     fn shape(&mut self, lengths: &[f64], j: usize, load: f64) -> Result<()> {
         self.start_vector(lengths, j);
         if !Self::deflate_normalise(&mut self.x, &self.found) {
-            return Err(fail(self.pen.m() + 1, 0, "the start vector vanished"));
+            return Err(fail(self.pen.m() + 1, "the start vector vanished"));
         }
         self.factor(load);
         let mut prev = self.x.clone();
         for it in 0..4 {
             if !self.step() {
-                return Err(fail(self.pen.m() + 1, it, "the shape iteration vanished"));
+                return Err(fail(
+                    self.pen.m() + 1,
+                    &format!("the shape iteration vanished (iteration {it})"),
+                ));
             }
             let same = self
                 .x

@@ -12,7 +12,6 @@
 //! cancelled batch returns [`Error::Interrupted`] within one row's work.
 
 use std::fmt;
-use std::str::FromStr;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
@@ -24,27 +23,13 @@ use crate::cancel;
 use crate::chain::validate;
 use crate::error::Error;
 
-/// What a batch does with a row that is not a valid chain (or whose solve fails).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OnInvalid {
-    /// Fail with the error of the first bad row (lowest index).
-    Raise,
-    /// Write NaN for that row and go on.
-    Nan,
-}
-
-impl FromStr for OnInvalid {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self, Error> {
-        match s {
-            "raise" => Ok(OnInvalid::Raise),
-            "nan" => Ok(OnInvalid::Nan),
-            _ => Err(Error::invalid(
-                "on_invalid",
-                None,
-                format!("must be 'raise' or 'nan', got {s:?}"),
-            )),
-        }
+crate::named_options! {
+    /// What a batch does with a row that is not a valid chain (or whose solve fails).
+    pub enum OnInvalid("on_invalid") {
+        /// Fail with the error of the first bad row (lowest index).
+        Raise = "raise",
+        /// Write NaN for that row and go on.
+        Nan = "nan",
     }
 }
 

@@ -22,6 +22,10 @@ fn no_convergence(what: &str, n: usize) -> Error {
     super::solver_failure("dense", MAX_SWEEPS, what, n)
 }
 
+fn breakdown(what: &str, n: usize) -> Error {
+    super::direct_failure("dense", what, n)
+}
+
 /// The pencil as dense matrices `(P, T)`, each `(n-1) x (n-1)`.
 pub fn dense_pencil(lengths: &[f64], stiffness: &[f64]) -> (DMatrix<f64>, DMatrix<f64>) {
     let mut pen = Pencil::default();
@@ -71,14 +75,14 @@ pub fn analysis(
     let (p, t) = dense_pencil(lengths, stiffness);
     let chol = t
         .cholesky()
-        .ok_or_else(|| no_convergence("the Cholesky factorisation of T", n))?;
+        .ok_or_else(|| breakdown("the Cholesky factorisation of T", n))?;
     let l = chol.l();
     let x = l
         .solve_lower_triangular(&p)
-        .ok_or_else(|| no_convergence("a triangular solve", n))?;
+        .ok_or_else(|| breakdown("a triangular solve", n))?;
     let mut c = l
         .solve_lower_triangular(&x.transpose())
-        .ok_or_else(|| no_convergence("a triangular solve", n))?;
+        .ok_or_else(|| breakdown("a triangular solve", n))?;
     // Symmetrise round-off.
     for i in 0..m {
         for j in (i + 1)..m {
@@ -95,7 +99,7 @@ pub fn analysis(
     let y_all = l
         .transpose()
         .solve_upper_triangular(&z)
-        .ok_or_else(|| no_convergence("a triangular solve", n))?;
+        .ok_or_else(|| breakdown("a triangular solve", n))?;
     let mut order: Vec<usize> = (0..m).collect();
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
     let zeros = passive_count(stiffness).saturating_sub(1);
@@ -119,10 +123,7 @@ pub fn analysis(
         .collect();
     loads.sort_by(|a, b| a.0.total_cmp(&b.0));
     if loads.iter().any(|(v, _)| !v.is_finite()) {
-        return Err(no_convergence(
-            "the Rayleigh refinement (non-finite load)",
-            n,
-        ));
+        return Err(breakdown("the Rayleigh refinement (non-finite load)", n));
     }
     let take = count.unwrap_or(m).min(m);
     let mut q = vec![0.0; n];

@@ -407,12 +407,10 @@ fn solve_row(
     let count = loads.len();
     let fill = |loads: &mut [f64], got: &[f64]| -> Result<()> {
         if got.len() != loads.len() {
-            return Err(Error::NoConvergence {
-                method: "banded",
-                iterations: 0,
-                residual: f64::NAN,
-                hint: format!("{} of {} loads found", got.len(), loads.len()),
-            });
+            return Err(Error::breakdown(
+                "banded",
+                format!("{} of {} loads found", got.len(), loads.len()),
+            ));
         }
         loads.copy_from_slice(got);
         Ok(())

@@ -29,63 +29,26 @@ pub mod pencil;
 pub mod sensitivity;
 pub mod spectrum;
 
-use std::fmt;
-use std::str::FromStr;
-
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 use crate::shape;
 
 pub use batch::{critical_forces, OnInvalid, RowError};
 
-/// Which solver computes the buckling loads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Method {
-    /// Banded, the fastest and most accurate at every `n` (see [`critical_force`] and
-    /// [`buckling_modes`]).
-    Auto,
-    /// The paper's Algorithm 1 (eigenvalues of `B^-1 A`), for reproduction; also returns the
-    /// `n + 1` eigenvalues.
-    Paper,
-    /// Dense symmetric-definite pencil, every mode.
-    Dense,
-    /// Bidiagonal form of the pencil, to high relative accuracy: O(n) per mode for a few
-    /// modes, O(n^2) for all of them.
-    Banded,
-}
-
-impl Method {
-    /// The method's name as accepted by [`FromStr`].
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Auto => "auto",
-            Method::Paper => "paper",
-            Method::Dense => "dense",
-            Method::Banded => "banded",
-        }
-    }
-}
-
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Method {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "auto" => Ok(Method::Auto),
-            "paper" => Ok(Method::Paper),
-            "dense" => Ok(Method::Dense),
-            "banded" => Ok(Method::Banded),
-            _ => Err(Error::invalid(
-                "method",
-                None,
-                format!("must be one of 'auto', 'paper', 'dense', 'banded', got {s:?}"),
-            )),
-        }
+crate::named_options! {
+    /// Which solver computes the buckling loads.
+    pub enum Method("method") {
+        /// Banded, the fastest and most accurate at every `n` (see [`critical_force`] and
+        /// [`buckling_modes`]).
+        Auto = "auto",
+        /// The paper's Algorithm 1 (eigenvalues of `B^-1 A`), for reproduction; also returns
+        /// the `n + 1` eigenvalues.
+        Paper = "paper",
+        /// Dense symmetric-definite pencil, every mode.
+        Dense = "dense",
+        /// Bidiagonal form of the pencil, to high relative accuracy: O(n) per mode for a few
+        /// modes, O(n^2) for all of them.
+        Banded = "banded",
     }
 }
 
@@ -124,15 +87,21 @@ pub struct BucklingAnalysis {
     pub method: Method,
 }
 
-/// The error of a dense eigensolver step (`what`) that failed within its iteration cap: no
-/// residual is known, so none is reported.
+/// The error of a dense eigensolver (`what`) that ran through its iteration cap: no residual
+/// is known, so none is reported.
 pub(crate) fn solver_failure(method: &'static str, cap: usize, what: &str, n: usize) -> Error {
     Error::NoConvergence {
         method,
         iterations: cap,
         residual: f64::NAN,
-        hint: format!("{what} failed for a chain of {n} links"),
+        hint: format!("{what}, chain of {n} links"),
     }
+}
+
+/// The error of a direct step (`what`: a factorisation, a solve, an extraction) that broke
+/// down.
+pub(crate) fn direct_failure(method: &'static str, what: &str, n: usize) -> Error {
+    Error::breakdown(method, format!("{what} failed for a chain of {n} links"))
 }
 
 /// Number of passive joints (`k == 0`). Two or more make the chain a mechanism.
@@ -247,7 +216,7 @@ pub fn critical_force(chain: &Chain, method: Method) -> Result<f64> {
         // accurate and certified, O(n^2): bounded in n) rather than the dense pencil (which
         // is accurate only to eps times the largest load)
         Method::Auto => match banded::critical_force(l, k) {
-            Err(Error::NoConvergence { .. }) if chain.n() <= 2000 => {
+            Err(Error::NoConvergence { .. } | Error::Breakdown { .. }) if chain.n() <= 2000 => {
                 spectrum::loads(l, k, Some(1)).map(|v| v.first().copied().unwrap_or(0.0))
             }
             r => r,

@@ -29,6 +29,10 @@ fn no_convergence(what: &str, n: usize) -> Error {
     super::solver_failure("paper", MAX_ITER, what, n)
 }
 
+fn breakdown(what: &str, n: usize) -> Error {
+    super::direct_failure("paper", what, n)
+}
+
 /// The paper's matrices `(A, B)` of eq. 33, `(n+1) x (n+1)`.
 pub fn matrices(lengths: &[f64], stiffness: &[f64]) -> (DMatrix<f64>, DMatrix<f64>) {
     let n = lengths.len();
@@ -118,9 +122,9 @@ fn analysis_scaled(
     let m = lhs
         .lu()
         .solve(&a)
-        .ok_or_else(|| no_convergence("the LU solve with B", n))?;
+        .ok_or_else(|| breakdown("the LU solve with B", n))?;
     if !m.iter().all(|v| v.is_finite()) {
-        return Err(no_convergence("the LU solve with B (non-finite)", n));
+        return Err(breakdown("the LU solve with B (non-finite)", n));
     }
     cancel::check()?;
     let schur = m
@@ -161,12 +165,12 @@ fn analysis_scaled(
         }
     }
     if loads.len() != n - 1 || loads.iter().any(|p| !p.is_finite()) {
-        return Err(no_convergence("the eigenvalue extraction", n));
+        return Err(breakdown("the eigenvalue extraction", n));
     }
     if loads[zeros.min(n - 1)..].iter().any(|&p| p <= 0.0) {
         // Only a mechanism has zero loads: here round-off took one, and reporting 0.0 would
         // call the chain a mechanism.
-        return Err(no_convergence(
+        return Err(breakdown(
             "the eigenvalues of B^-1 A (a load was lost to round-off; method=\"banded\" is exact)",
             n,
         ));
@@ -204,7 +208,7 @@ fn analysis_scaled(
         let mat = &b + &a * p;
         // nalgebra's SVD panics on a NaN singular value
         if !mat.iter().all(|v| v.is_finite()) {
-            return Err(no_convergence(
+            return Err(breakdown(
                 "the SVD for an eigenvector (non-finite pencil)",
                 n,
             ));

@@ -77,12 +77,7 @@ pub struct Gradient {
 }
 
 fn fail(n: usize, what: &str) -> Error {
-    Error::NoConvergence {
-        method: "banded",
-        iterations: 3,
-        residual: f64::NAN,
-        hint: format!("chain of {n} links: {what}"),
-    }
+    Error::breakdown("banded", format!("chain of {n} links: {what}"))
 }
 
 /// Reusable workspace of the gradient (no allocation once sized).

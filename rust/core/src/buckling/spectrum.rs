@@ -102,12 +102,7 @@ const CLUSTER: f64 = 1e-8;
 const PARALLEL_WORK: usize = 1 << 17;
 
 fn fail(n: usize, what: &str) -> Error {
-    Error::NoConvergence {
-        method: "banded",
-        iterations: 0,
-        residual: f64::NAN,
-        hint: format!("chain of {n} links: {what}"),
-    }
+    Error::breakdown("banded", format!("chain of {n} links: {what}"))
 }
 
 /// The bidiagonal of the full pencil and the factor `U` of `T = U U^T` (module notes).

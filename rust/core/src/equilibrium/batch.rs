@@ -36,6 +36,10 @@ fn at_row(e: Error, row: usize) -> Error {
             residual,
             hint: format!("row {row}: {hint}"),
         },
+        Error::Breakdown { method, what } => Error::Breakdown {
+            method,
+            what: format!("row {row}: {what}"),
+        },
         Error::Unreachable { x, y, reason } => Error::Unreachable {
             x,
             y,

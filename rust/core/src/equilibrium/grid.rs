@@ -559,16 +559,14 @@ pub fn equilibria(chain: &Chain, dx: f64, dy: f64, opts: &GridOptions) -> Result
         1
     };
     if eqs.len() < want {
-        return Err(Error::NoConvergence {
-            method: "grid search",
-            iterations: 0,
-            residual: f64::NAN,
-            hint: format!(
+        return Err(Error::breakdown(
+            "grid search",
+            format!(
                 "found {} of the at least {want} equilibria at dx={dx}, dy={dy}: the grid \
                  ({g} points per angle) cannot resolve this case; try a finer grid",
                 eqs.len()
             ),
-        });
+        ));
     }
     Ok(eqs)
 }
