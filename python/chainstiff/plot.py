@@ -22,6 +22,10 @@ from typing import TYPE_CHECKING, Any, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+# the chain kinematics of the pure-NumPy reference (one copy of each formula)
+from .reference.kinematics import _nodes, _tip, _two_link_ik
+from .reference.shape import _lateral
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -129,16 +133,7 @@ def node_positions(lengths: Any, angles: Any) -> np.ndarray:
     q = np.asarray(angles, dtype=float)
     if q.shape != lengths.shape:
         raise ValueError(f"angles must have shape {lengths.shape}, got {q.shape}")
-    theta = np.cumsum(q)
-    pts = np.zeros((lengths.size + 1, 2))
-    pts[1:, 0] = np.cumsum(lengths * np.cos(theta))
-    pts[1:, 1] = np.cumsum(lengths * np.sin(theta))
-    return pts
-
-
-def _tip(lengths: np.ndarray, q: np.ndarray) -> Tuple[float, float]:
-    theta = np.cumsum(q)
-    return float(np.sum(lengths * np.cos(theta))), float(np.sum(lengths * np.sin(theta)))
+    return np.vstack([np.zeros((1, 2)), _nodes(lengths, q)])
 
 
 _MINUS = "\u2212"  # the typographic minus sign; "-" in a label reads as a hyphen
@@ -517,7 +512,7 @@ def modes(
         q = np.asarray(md.angles, dtype=float)
         if q.shape != L.shape:
             raise ValueError(f"mode {i + 1} has {q.size} angles, the chain has {L.size} links")
-        yv = np.concatenate([[0.0], np.cumsum(L * np.cumsum(q))])
+        yv = _lateral(L, q)
         if normalize:
             peak = np.max(np.abs(yv))
             if peak > 0:
@@ -567,19 +562,9 @@ def reduced_energy(
     free = np.asarray(free_angles, dtype=float)
     if free.shape[-1:] != (n - 2,):
         raise ValueError(f"free_angles must end with a dimension of {n - 2}, got {free.shape}")
-    x0, y0 = _tip(L, q0)
-    tx, ty = x0 - float(dx), y0 + float(dy)
-    theta = np.cumsum(free, axis=-1)
-    px = np.sum(L[: n - 2] * np.cos(theta), axis=-1)
-    py = np.sum(L[: n - 2] * np.sin(theta), axis=-1)
-    ddx, ddy = tx - px, ty - py
-    a, b = L[n - 2], L[n - 1]
-    cq = (ddx * ddx + ddy * ddy - a * a - b * b) / (2.0 * a * b)
-    ok = np.abs(cq) <= 1.0 + 1e-12
-    qn = elbow * np.arccos(np.clip(cq, -1.0, 1.0))
-    th1 = np.arctan2(ddy, ddx) - np.arctan2(b * np.sin(qn), a + b * np.cos(qn))
-    qn1 = _wrap(th1 - theta[..., -1])
-    q = np.concatenate([free, qn1[..., None], qn[..., None]], axis=-1)
+    target = _tip(L, q0) + np.array([-float(dx), float(dy)])
+    qn1, qn, ok = _two_link_ik(L, free, target, float(elbow), slack=1e-12)
+    q = np.concatenate([free, _wrap(qn1)[..., None], qn[..., None]], axis=-1)
     dq = _wrap(q - q0)
     E = 0.5 * np.sum(k * dq * dq, axis=-1)
     E = np.where(ok, E, np.nan)
@@ -757,7 +742,7 @@ def optimal_design(design: Any, ax: Any = None) -> Tuple[Any, Any]:
     a0.set_title(f"cost {design.cost:.6g}, gap {design.duality_gap:.1e}", fontsize=10)
     _legend(a0)
     for j, m in enumerate(design.active_modes):
-        y = np.concatenate([[0.0], np.cumsum(L * np.cumsum(m.angles))])
+        y = _lateral(L, np.asarray(m.angles, dtype=float))
         y = y / (np.abs(y).max() or 1.0)
         a1.plot(s, y, "-", color=f"C{j + 1}", label=f"{m.label} mode, load {m.load:.6g}")
     a1.axhline(0, color="k", lw=0.5)

@@ -14,7 +14,7 @@ from .._results import Equilibrium
 from .buckling import buckling_modes
 from .chain import _angles, _as_chain, _Chain
 from .continuation import _trace_targets
-from .kinematics import _energy, _hessian, _jac_parts, _kkt_stiffness, _solve, _tip, _tscale
+from .kinematics import _energy, _hessian, _jac_parts, _kkt_stiffness, _solve, _tip, _tscale, _two_link_ik
 from .kkt import _classify, _kkt_newton, _target, _wrap_near
 from .shape import _equilibrium_label
 
@@ -50,29 +50,11 @@ def _ik_last_two(c: _Chain, Q: np.ndarray, target: np.ndarray) -> List[np.ndarra
     Returns the full angle arrays (N, n) for both elbow branches; NaN rows are unreachable.
     """
     n = c.n
-    m = n - 2
-    N = Q.shape[0]
-    if m > 0:
-        th = np.cumsum(Q, axis=1)
-        px = np.sum(c.L[:m] * np.cos(th), axis=1)
-        py = np.sum(c.L[:m] * np.sin(th), axis=1)
-        thm = th[:, -1]
-    else:
-        px = py = thm = np.zeros(N)
-    a, b = c.L[n - 2], c.L[n - 1]
-    ddx = target[0] - px
-    ddy = target[1] - py
-    c2 = (ddx * ddx + ddy * ddy - a * a - b * b) / (2.0 * a * b)
-    ok = np.abs(c2) <= 1.0
-    c2 = np.clip(c2, -1.0, 1.0)
     out = []
     for sgn in (1.0, -1.0):
-        s2 = sgn * np.sqrt(1.0 - c2 * c2)
-        qn = np.arctan2(s2, c2)
-        th1 = np.arctan2(ddy, ddx) - np.arctan2(b * s2, a + b * c2)
-        qn1 = th1 - thm
-        full = np.empty((N, n))
-        full[:, :m] = Q
+        qn1, qn, ok = _two_link_ik(c.L, Q, target, sgn)
+        full = np.empty((Q.shape[0], n))
+        full[:, : n - 2] = Q
         full[:, n - 2] = _wrap_near(qn1, c.q0[n - 2])
         full[:, n - 1] = _wrap_near(qn, c.q0[n - 1])
         full[~ok] = np.nan

@@ -27,6 +27,32 @@ def _nodes(L: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.stack([np.cumsum(L * np.cos(th)), np.cumsum(L * np.sin(th))], axis=1)
 
 
+def _two_link_ik(L: np.ndarray, Q: np.ndarray, target: np.ndarray, elbow: float,
+                 slack: float = 0.0) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The last two angles that put the tip at ``target`` (eq. 9), given the first ``n - 2``
+    angles ``Q`` (``(..., n - 2)``, vectorised): ``(q_{n-1}, q_n, reachable)``, on the elbow
+    sheet ``sign(sin q_n) = elbow``. ``q_{n-1}`` is not wrapped; ``reachable`` allows
+    ``|cos q_n| <= 1 + slack``."""
+    n = L.shape[0]
+    m = n - 2
+    if m > 0:
+        th = np.cumsum(Q, axis=-1)
+        px = np.sum(L[:m] * np.cos(th), axis=-1)
+        py = np.sum(L[:m] * np.sin(th), axis=-1)
+        thm = th[..., -1]
+    else:
+        px = py = thm = np.zeros(Q.shape[:-1])
+    a, b = L[n - 2], L[n - 1]
+    ddx, ddy = target[0] - px, target[1] - py
+    c2 = (ddx * ddx + ddy * ddy - a * a - b * b) / (2.0 * a * b)
+    ok = np.abs(c2) <= 1.0 + slack
+    c2 = np.clip(c2, -1.0, 1.0)
+    s2 = elbow * np.sqrt(1.0 - c2 * c2)
+    qn = np.arctan2(s2, c2)
+    th1 = np.arctan2(ddy, ddx) - np.arctan2(b * s2, a + b * c2)
+    return th1 - thm, qn, ok
+
+
 def _jac_parts(L: np.ndarray, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return J (2, n) and the tail sums Rc, Rs (``sum_{j>=i} L_j cos/sin theta_j``)."""
     th = np.cumsum(q)

@@ -46,9 +46,15 @@ def _letters(half_waves: int, signs: str) -> str:
     return "ZU"
 
 
+def _lateral(L: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Lateral displacements of nodes 0..n (base to tip) of the linearised shape ``q``:
+    ``y_i = sum_{s<=i} L_s theta_s``, ``theta = cumsum(q)``."""
+    return np.concatenate([[0.0], np.cumsum(L * np.cumsum(q))])
+
+
 def _mode_node_y(L: np.ndarray, q: np.ndarray) -> np.ndarray:
-    th = np.cumsum(q)
-    return np.cumsum(L * th)[:-1]
+    """Lateral displacements of the interior nodes 1..n-1 (the half-wave count's input)."""
+    return _lateral(L, q)[1:-1]
 
 
 def _equilibrium_label(c: _Chain, q: np.ndarray) -> str:

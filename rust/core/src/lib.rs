@@ -12,6 +12,7 @@ pub mod chain;
 pub mod equilibrium;
 pub mod error;
 pub mod kinematics;
+pub mod norms;
 pub mod options;
 pub mod shape;
 

@@ -1,12 +1,14 @@
 //! Shape descriptors of modes and equilibria: sign pattern, half-waves and the paper's
 //! U / Z / ZU labels (docs/theory.md §2). The NumPy reference implements the same rules.
 
+use crate::norms::max_abs;
+
 /// Relative threshold below which an entry counts as zero.
 const ZERO_REL: f64 = 1e-8;
 
 /// Sign pattern of the joint angles, one of `+`, `-`, `0` per joint.
 pub fn signs(q: &[f64]) -> String {
-    let m = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let m = max_abs(q);
     q.iter()
         .map(|&v| {
             if m == 0.0 || v.abs() <= ZERO_REL * m {
@@ -23,7 +25,7 @@ pub fn signs(q: &[f64]) -> String {
 /// `1 +` the number of sign changes of the node lateral displacements `d`, ignoring
 /// entries of magnitude `<= 1e-8 max|d|`.
 pub fn half_waves(d: &[f64]) -> usize {
-    let m = d.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let m = max_abs(d);
     let mut changes = 0;
     let mut last = 0.0f64;
     for &v in d {
@@ -149,7 +151,7 @@ pub fn chord_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
 /// significant node (`"U+"`, `"Z-"`).
 pub fn equilibrium_label(lengths: &[f64], q: &[f64]) -> String {
     let d = chord_lateral(lengths, q);
-    let m = d.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let m = max_abs(&d);
     let total: f64 = lengths.iter().sum();
     if m <= 1e-9 * total {
         return "straight".to_string();

@@ -58,8 +58,10 @@
 
 use super::bidiagonal::{Eval, Tgk};
 use super::pencil::{joint_angles, Pencil};
+use super::tridiagonal::TridiagonalLu;
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::error::{Error, Result};
+use crate::norms::max_abs;
 
 /// Cap on sweeps per load.
 pub const MAX_ITER: usize = 200;
@@ -473,8 +475,8 @@ impl Shapes {
             v.clear();
             v.resize(m, 0.0);
         }
-        self.pmax = self.pen.p0.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
-        self.tmax = self.pen.t0.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+        self.pmax = max_abs(&self.pen.p0);
+        self.tmax = max_abs(&self.pen.t0);
         self.found.clear();
     }
 
@@ -649,7 +651,7 @@ impl Shapes {
                 x.iter_mut().zip(y).for_each(|(xi, yi)| *xi -= c * yi);
             }
         }
-        let mx = x.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+        let mx = max_abs(x);
         if !(mx > 0.0 && mx.is_finite()) {
             return false;
         }
@@ -731,99 +733,5 @@ impl Shapes {
         let y: Vec<f64> = self.x.iter().map(|v| v / nrm).collect();
         ty.iter_mut().for_each(|v| *v /= nrm);
         self.found.push((y, ty));
-    }
-}
-
-/// LU factorisation with partial pivoting of a tridiagonal matrix (LAPACK `dgttrf`/`dgttrs`):
-/// `sub`, `diag`, `sup` are its three diagonals. Pivoting keeps the solve stable for the
-/// indefinite, nearly singular matrices of inverse iteration. O(n).
-struct TridiagonalLu {
-    /// Multipliers.
-    l: Vec<f64>,
-    /// `U`'s diagonal and its two super-diagonals (the second from row interchanges).
-    u0: Vec<f64>,
-    u1: Vec<f64>,
-    u2: Vec<f64>,
-    /// Whether rows `i` and `i + 1` were interchanged.
-    swap: Vec<bool>,
-}
-
-impl TridiagonalLu {
-    fn new(sub: &[f64], diag: &[f64], sup: &[f64]) -> Option<Self> {
-        let m = diag.len();
-        let mut u0 = diag.to_vec();
-        let mut u1 = sup.to_vec();
-        u1.push(0.0);
-        let mut u2 = vec![0.0; m];
-        let mut l = vec![0.0; m];
-        let mut swap = vec![false; m];
-        let mut low = sub.to_vec();
-        low.push(0.0);
-        let scale = diag
-            .iter()
-            .chain(sub)
-            .chain(sup)
-            .fold(0.0f64, |a, &v| a.max(v.abs()));
-        let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
-        for i in 0..m.saturating_sub(1) {
-            // rows i (u0[i], u1[i], u2[i]) and i+1 (low[i], u0[i+1], u1[i+1])
-            if low[i].abs() > u0[i].abs() {
-                swap[i] = true;
-                let f = u0[i] / low[i];
-                l[i] = f;
-                let (a, b) = (u0[i + 1], u1[i + 1]);
-                u0[i] = low[i];
-                let (old1, old2) = (u1[i], u2[i]);
-                u1[i] = a;
-                u2[i] = b;
-                u0[i + 1] = old1 - f * a;
-                u1[i + 1] = old2 - f * b;
-            } else {
-                if u0[i] == 0.0 {
-                    u0[i] = tiny;
-                }
-                let f = low[i] / u0[i];
-                l[i] = f;
-                u0[i + 1] -= f * u1[i];
-                u1[i + 1] -= f * u2[i];
-            }
-        }
-        if m > 0 && u0[m - 1] == 0.0 {
-            u0[m - 1] = tiny;
-        }
-        if u0.iter().chain(&u1).chain(&u2).all(|v| v.is_finite()) {
-            Some(TridiagonalLu {
-                l,
-                u0,
-                u1,
-                u2,
-                swap,
-            })
-        } else {
-            None
-        }
-    }
-
-    /// Solves in place.
-    fn solve(&self, b: &mut [f64]) {
-        let m = self.u0.len();
-        for i in 0..m.saturating_sub(1) {
-            if self.swap[i] {
-                b.swap(i, i + 1);
-                b[i + 1] -= self.l[i] * b[i];
-            } else {
-                b[i + 1] -= self.l[i] * b[i];
-            }
-        }
-        for i in (0..m).rev() {
-            let mut v = b[i];
-            if i + 1 < m {
-                v -= self.u1[i] * b[i + 1];
-            }
-            if i + 2 < m {
-                v -= self.u2[i] * b[i + 2];
-            }
-            b[i] = v / self.u0[i];
-        }
     }
 }

@@ -26,6 +26,7 @@ use super::spectrum;
 use super::{buckling_modes, Method, Mode};
 use crate::chain::{validate, Chain};
 use crate::error::{Error, Result};
+use crate::norms::max_abs;
 use crate::shape;
 
 /// Rows handed to a rayon task at a time (also the cancellation granularity).
@@ -196,7 +197,7 @@ impl Tri {
 
 /// Scales `x` to unit max-norm; false when it vanished or is not finite.
 fn normalise(x: &mut [f64]) -> bool {
-    let mx = x.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let mx = max_abs(x);
     if !(mx > 0.0 && mx.is_finite()) {
         return false;
     }
@@ -321,7 +322,7 @@ impl FirstShape {
         let q = &mut self.q;
         let mut fy = transverse_reaction(lengths, stiffness, q, load);
         let norm = (q.iter().map(|v| v * v).sum::<f64>() + fy * fy).sqrt();
-        let qmax = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+        let qmax = max_abs(q);
         let first = q
             .iter()
             .find(|v| v.abs() > 1e-8 * qmax)
@@ -344,7 +345,7 @@ impl FirstShape {
             self.lateral.push(y);
         }
         self.half_waves = shape::half_waves(&self.lateral);
-        let qm = q.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+        let qm = max_abs(q);
         self.signs.clear();
         self.signs.extend(q.iter().map(|&v| {
             if qm == 0.0 || v.abs() <= 1e-8 * qm {

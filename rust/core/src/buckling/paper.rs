@@ -21,6 +21,7 @@ use nalgebra::{DMatrix, SVD};
 
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::error::{Error, Result};
+use crate::norms::max_entry;
 use crate::{alloc, cancel};
 
 const MAX_ITER: usize = 10_000;
@@ -84,7 +85,7 @@ pub fn analysis(
     )?);
     let pow2 = |v: f64| 2f64.powi(v.log2().round() as i32);
     let lref = pow2(lengths.iter().sum::<f64>() / n as f64);
-    let kref = pow2(stiffness.iter().fold(0.0f64, |m, &k| m.max(k)));
+    let kref = pow2(max_entry(stiffness));
     let ls: Vec<f64> = lengths.iter().map(|l| l / lref).collect();
     let ks: Vec<f64> = stiffness.iter().map(|k| k / kref).collect();
     let unit = kref / lref;
@@ -114,7 +115,7 @@ fn analysis_scaled(
     let n = lengths.len();
     let (a, b) = matrices(lengths, stiffness);
     let passive = passive_count(stiffness);
-    let kmax = stiffness.iter().fold(0.0f64, |m, &k| m.max(k));
+    let kmax = max_entry(stiffness);
     let total: f64 = lengths.iter().sum();
     // Shift only when B is singular (exactly when two or more joints are passive).
     let shift = if passive >= 2 { -kmax / total } else { 0.0 };

@@ -56,6 +56,7 @@ use super::passive_count;
 use crate::cancel;
 use crate::chain::validate;
 use crate::error::{Error, Result};
+use crate::norms::max_abs;
 
 /// Relative gap below which the lowest load counts as double: a second load in
 /// `[F, F (1 + DOUBLE_TOL)]`. The computed shape then mixes the two modes (its error grows
@@ -234,7 +235,7 @@ impl Sensitivity {
                     .zip(&self.w)
                     .for_each(|(xi, wi)| *xi = d * *xi - c * wi);
             }
-            let mx = x.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+            let mx = max_abs(&x);
             if !(mx > 0.0 && mx.is_finite()) {
                 self.x = x;
                 return false;

@@ -10,6 +10,7 @@ use super::{kkt, reduced, tscale, Kind};
 use crate::chain::Chain;
 use crate::error::Result;
 use crate::kinematics::{energy, LinkSums};
+use crate::norms::max_abs;
 
 /// Moves `q` onto `tip(q) = target` by minimum-norm Gauss-Newton steps (capped at 0.3 rad).
 pub(crate) fn project(chain: &Chain, q: &[f64], t: Vector2<f64>, maxit: usize) -> Option<Vec<f64>> {
@@ -35,7 +36,7 @@ pub(crate) fn project(chain: &Chain, q: &[f64], t: Vector2<f64>, maxit: usize) -
                 1e-15 * smax.max(1e-300),
             )
             .ok()?;
-        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let big = max_abs(dq.as_slice());
         let s = if big > 0.3 { 0.3 / big } else { 1.0 };
         for i in 0..n {
             q[i] -= s * dq[i];
@@ -109,7 +110,7 @@ pub(crate) fn constrained_min(
             };
         }
         let mut dq = &z * p;
-        let big = dq.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let big = max_abs(dq.as_slice());
         if big > 0.3 {
             dq *= 0.3 / big;
         }

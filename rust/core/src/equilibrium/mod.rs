@@ -31,6 +31,7 @@ use nalgebra::{Matrix2, Vector2};
 
 use crate::chain::Chain;
 use crate::kinematics::{energy, tip};
+use crate::norms::max_entry;
 use crate::shape::equilibrium_label;
 
 pub use batch::force_deflection_curves;
@@ -117,7 +118,7 @@ pub(crate) fn target(chain: &Chain, dx: f64, dy: f64) -> Vector2<f64> {
 
 /// Torque scale of the tolerances: `max k + |F| sum L`.
 pub(crate) fn tscale(chain: &Chain, f: Vector2<f64>) -> f64 {
-    let kmax = chain.stiffness().iter().fold(0.0f64, |a, &b| a.max(b));
+    let kmax = max_entry(chain.stiffness());
     kmax + f.norm() * chain.total_length()
 }
 
@@ -125,7 +126,7 @@ pub(crate) fn tscale(chain: &Chain, f: Vector2<f64>) -> f64 {
 /// `>= max(0, 2 max L - sum L)` (small relative slack for round-off).
 pub(crate) fn check_reach(chain: &Chain, t: Vector2<f64>) -> crate::Result<()> {
     let sum_l = chain.total_length();
-    let lmax = chain.lengths().iter().fold(0.0f64, |a, &b| a.max(b));
+    let lmax = max_entry(chain.lengths());
     let rmin = (2.0 * lmax - sum_l).max(0.0);
     let r = t.norm();
     let slack = 1e-12 * sum_l;
