@@ -15,45 +15,10 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
-from ._core import Chain
-from ._errors import InvalidInputError, InvalidTypeError
+from ._errors import InvalidInputError
 
 __all__ = [
-    "Rows", "as_chain", "check_option", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
-
-
-def _is_vector(v: Any) -> bool:
-    """Whether ``v`` reads as a 1-D array (ragged nested lists do not)."""
-    try:
-        return bool(np.ndim(v) == 1)
-    except ValueError:
-        return False
-
-
-def as_chain(chain: Any) -> Any:
-    """A :class:`~chainstiff.Chain` from a Chain or a ``(lengths, stiffness[, initial_angles])``
-    tuple: the one calling convention of every function that takes a chain."""
-    if isinstance(chain, Chain):
-        return chain
-    if isinstance(chain, (tuple, list)) and len(chain) in (2, 3) and all(_is_vector(v) for v in chain):
-        return Chain(*chain)
-    raise InvalidTypeError(
-        "chain must be a chainstiff.Chain or a tuple (lengths, stiffness[, initial_angles]), "
-        f"got {type(chain).__name__}"
-    )
-
-
-def check_option(value: Any, name: str, choices: Tuple[str, ...]) -> str:
-    """``value`` if it is one of ``choices``, else an InvalidInputError naming ``name``."""
-    if not isinstance(value, str) or value not in choices:
-        hint = ""
-        if not isinstance(value, str) and np.ndim(value) > 0:
-            hint = " (arrays go into the chain: pass a Chain or a (lengths, stiffness) tuple first)"
-        raise (InvalidInputError if isinstance(value, str) else InvalidTypeError)(
-            f"{name} must be one of {', '.join(repr(c) for c in choices)}, got {type(value).__name__}"
-            f"{'' if not isinstance(value, str) else ' ' + repr(value)}{hint}"
-        )
-    return value
+    "Rows", "as_rows", "check_threads", "check_row_offset", "shape_like", "is_pandas"]
 
 
 def is_pandas(obj: Any) -> bool:

@@ -257,7 +257,6 @@ def critical_forces(
     ...
     chainstiff.InvalidInputError: stiffness must have the shape of lengths (3, 4) or broadcast with it, got (2, 4)
     """
-    threads = _arrays.check_threads(threads)
     row_offset = _arrays.check_row_offset(row_offset)
     rows = _arrays.as_rows(lengths, stiffness)
     L, K = rows.lengths, rows.stiffness
@@ -347,7 +346,6 @@ def buckling_loads(
     >>> np.round(P, 4), str(lab), str(sg)
     (array([0.924 , 2.3057]), 'U', '+---')
     """
-    threads = _arrays.check_threads(threads)
     row_offset = _arrays.check_row_offset(row_offset)
     rows = _arrays.as_rows(lengths, stiffness)
     L, K = rows.lengths, rows.stiffness

@@ -25,7 +25,6 @@ def force_deflection_rows(lengths: Any, stiffness: Any, initial_angles: Any, dx_
     """:func:`chainstiff.force_deflection_curves` with its batch options (see there)."""
     from ._results import Curves
 
-    threads = _arrays.check_threads(threads)
     row_offset = _arrays.check_row_offset(row_offset)
     rows = _arrays.as_rows(lengths, stiffness)
     L, K = rows.lengths, rows.stiffness
