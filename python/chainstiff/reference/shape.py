@@ -13,6 +13,10 @@ from .kinematics import _nodes
 _ZERO_REL = 1e-8
 #: relative size under which a buckling load is reported as exactly 0 (mechanism)
 _MECH_REL = 1e-12
+#: a tip closer to the base than this times sum(L) has no chord: lateral offsets from the x axis
+_TIP_AT_BASE = 1e-12
+#: a shape within this times sum(L) of its chord is "straight"
+_STRAIGHT_REL = 1e-9
 
 
 def _half_waves(y: np.ndarray) -> int:
@@ -62,13 +66,13 @@ def _equilibrium_label(c: _Chain, q: np.ndarray) -> str:
     pn = p[-1]
     r = float(np.hypot(pn[0], pn[1]))
     sumL = float(np.sum(c.L))
-    if r <= 1e-14 * sumL:
+    if r <= _TIP_AT_BASE * sumL:
         u = np.array([1.0, 0.0])
     else:
         u = pn / r
     d = u[0] * p[:-1, 1] - u[1] * p[:-1, 0]
     m = float(np.max(np.abs(d)))
-    if m <= 1e-9 * sumL:
+    if m <= _STRAIGHT_REL * sumL:
         return "straight"
     hw = _half_waves(d)
     letters = _letters(hw, _signs(q))

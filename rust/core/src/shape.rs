@@ -5,6 +5,11 @@ use crate::norms::max_abs;
 
 /// Relative threshold below which an entry counts as zero.
 const ZERO_REL: f64 = 1e-8;
+/// A tip closer to the base than this times `sum L` has no chord direction: the lateral
+/// displacements are measured from the x axis.
+const TIP_AT_BASE: f64 = 1e-12;
+/// A shape whose nodes all lie within this times `sum L` of the chord is `"straight"`.
+const STRAIGHT_REL: f64 = 1e-9;
 
 /// Sign pattern of the joint angles, one of `+`, `-`, `0` per joint.
 pub fn signs(q: &[f64]) -> String {
@@ -139,7 +144,7 @@ pub fn chord_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
         return Vec::new();
     };
     let r = tx.hypot(ty);
-    let (ux, uy) = if r > 1e-12 * lengths.iter().sum::<f64>() {
+    let (ux, uy) = if r > TIP_AT_BASE * lengths.iter().sum::<f64>() {
         (tx / r, ty / r)
     } else {
         (1.0, 0.0)
@@ -153,7 +158,7 @@ pub fn equilibrium_label(lengths: &[f64], q: &[f64]) -> String {
     let d = chord_lateral(lengths, q);
     let m = max_abs(&d);
     let total: f64 = lengths.iter().sum();
-    if m <= 1e-9 * total {
+    if m <= STRAIGHT_REL * total {
         return "straight".to_string();
     }
     let side = d

@@ -58,6 +58,7 @@
 
 use super::bidiagonal::{Eval, Tgk};
 use super::pencil::{joint_angles, Pencil};
+use super::tolerances::{certificate_width, RAYLEIGH_EXACT, SHAPE_OF_LOAD};
 use super::tridiagonal::TridiagonalLu;
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::error::{Error, Result};
@@ -135,7 +136,7 @@ impl Banded {
     }
 
     fn delta0(&self) -> f64 {
-        1e-13 * (self.tgk.m() as f64 / 1e4).sqrt().max(1.0)
+        certificate_width(self.tgk.m())
     }
 
     fn count(&self, s: f64) -> Result<usize> {
@@ -355,14 +356,16 @@ pub fn analysis(lengths: &[f64], stiffness: &[f64], count: usize) -> Result<Buck
                 }
                 joint_angles(lengths, &sh.x, &mut q);
                 let mode = make_mode(lengths, stiffness, q.clone(), None, load, j == 0);
-                if (mode.energy_factor - load).abs() <= 1e-6 * load {
+                if (mode.energy_factor - load).abs() <= SHAPE_OF_LOAD * load {
                     best = Some(mode);
                     break;
                 }
             }
             best.ok_or_else(|| unconverged(n, 4, "the mode shape"))?
         };
-        if (mode.energy_factor - load).abs() > 1e-12 * load || !mode.energy_factor.is_finite() {
+        if (mode.energy_factor - load).abs() > RAYLEIGH_EXACT * load
+            || !mode.energy_factor.is_finite()
+        {
             mode.energy_factor = load;
         }
         modes.push(mode);
@@ -427,7 +430,7 @@ impl ShapeSolver {
                 continue;
             }
             let (num, den) = super::pencil::rayleigh_parts(lengths, stiffness, &self.sh.x);
-            if (num / den - load).abs() <= 1e-6 * load {
+            if (num / den - load).abs() <= SHAPE_OF_LOAD * load {
                 res = Some(self.sh.x.clone());
                 break;
             }

@@ -43,6 +43,8 @@
 //! `t = T^-1 e_1` has the closed form `t_i = L_1 (L_{i+1} + .. + L_n) / (L_1 + .. + L_n)`
 //! (suffix sums, positive arithmetic).
 
+use super::tolerances::UPPER_BOUND_SLACK;
+
 /// One evaluation of the sweep at a shift `s`.
 #[derive(Debug, Clone, Copy)]
 pub struct Eval {
@@ -114,7 +116,7 @@ impl Tgk {
         // (which is 0 when L_2 + .. is below half an ulp of L_1)
         let t1 = if elastic { scale * suffix } else { 0.0 };
         // sigma_max^2 <= max_row (|e_l| + |e_r|)^2 <= 2 max_row (e_l^2 + e_r^2)
-        self.upper = (2.0 * gmax + self.kappa * t1) * (1.0 + 1e-12) + f64::MIN_POSITIVE;
+        self.upper = (2.0 * gmax + self.kappa * t1) * (1.0 + UPPER_BOUND_SLACK) + f64::MIN_POSITIVE;
     }
 
     /// `(ea, eb, t)` per column of `C`, in sweep order (for the multi-shift sweep of

@@ -53,6 +53,7 @@
 
 use std::sync::OnceLock;
 
+use super::tolerances::UPPER_BOUND_SLACK;
 use crate::chain::MAGNITUDE_RANGE;
 
 /// Longest chain the kernel takes (the polynomial's coefficient recursion is O(n^2)).
@@ -416,7 +417,7 @@ fn block<const W: usize>(
         } else {
             0.0
         };
-        let upper = (2.0 * g + kappa[j] * t1) * (1.0 + 1e-12) + f64::MIN_POSITIVE;
+        let upper = (2.0 * g + kappa[j] * t1) * (1.0 + UPPER_BOUND_SLACK) + f64::MIN_POSITIVE;
         (sigma[j], inv_sigma[j]) = pow2_above(upper);
     }
     for s in 0..m {

@@ -35,6 +35,7 @@
 //! returns `None` and the banded solver answers.
 
 use super::lanes;
+use super::tolerances::{certificate_width, UPPER_BOUND_SLACK};
 use crate::alloc::try_with_capacity;
 use crate::error::Result;
 
@@ -173,7 +174,7 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
     let scale = if elastic { lengths[0] / total } else { 0.0 };
     // the suffix sum, not `total - L_1` (0 when the rest is below half an ulp of L_1)
     let t1 = if elastic { scale * suffix } else { 0.0 };
-    let upper = (2.0 * gmax + kappa * t1) * (1.0 + 1e-12) + f64::MIN_POSITIVE;
+    let upper = (2.0 * gmax + kappa * t1) * (1.0 + UPPER_BOUND_SLACK) + f64::MIN_POSITIVE;
     if !upper.is_finite() {
         return Ok(None);
     }
@@ -213,7 +214,7 @@ pub fn critical_force(lengths: &[f64], stiffness: &[f64]) -> Result<Option<f64>>
     };
     let (mut lo, mut hi) = (0.0f64, upper * inv_sigma);
     let mut x = laguerre(&ev, 0.0, true);
-    let delta = 1e-13 * (m as f64 / 1e4).sqrt().max(1.0);
+    let delta = certificate_width(m);
     // the last relative step; once below NEAR the next sweep also counts at x (1 -+ delta)
     let mut step = 1.0f64;
     for _ in 0..MAX_STEPS {

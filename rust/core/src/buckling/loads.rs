@@ -23,6 +23,7 @@ use super::batch::{OnInvalid, RowError};
 use super::lanes;
 use super::pencil::{energy_factor, joint_angles, transverse_reaction};
 use super::spectrum;
+use super::tolerances::SHAPE_OF_LOAD;
 use super::{buckling_modes, Method, Mode};
 use crate::chain::{validate, Chain};
 use crate::error::{Error, Result};
@@ -333,7 +334,7 @@ impl FirstShape {
         fy *= sc;
         let _ = fy;
         let ef = energy_factor(lengths, stiffness, q);
-        let matches = (ef - load).abs() <= 1e-6 * load; // false for NaN too
+        let matches = (ef - load).abs() <= SHAPE_OF_LOAD * load; // false for NaN too
         if !matches {
             return false;
         }

@@ -28,6 +28,7 @@ pub mod paper;
 pub mod pencil;
 pub mod sensitivity;
 pub mod spectrum;
+mod tolerances;
 mod tridiagonal;
 
 use crate::chain::Chain;

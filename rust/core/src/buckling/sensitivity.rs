@@ -53,6 +53,7 @@ use super::batch::{OnInvalid, RowError};
 use super::bidiagonal::Tgk;
 use super::lanes;
 use super::passive_count;
+use super::tolerances::GRADIENT_SHAPE_OF_LOAD;
 use crate::cancel;
 use crate::chain::validate;
 use crate::error::{Error, Result};
@@ -360,7 +361,7 @@ fn mode_gradient(
         prev = t;
     }
     let r = num / den;
-    ((r - load).abs() <= 1e-8 * load).then_some(())
+    ((r - load).abs() <= GRADIENT_SHAPE_OF_LOAD * load).then_some(())
 }
 
 /// Stiffness derivatives of a mechanism with exactly two passive joints `a < b`: the zero
@@ -729,7 +730,7 @@ fn short_block<const W: usize>(b: &mut ShortBlock<W>, n: usize) {
     for j in 0..W {
         let ok = den[j] > 0.0
             && den[j].is_finite()
-            && (num[j] / den[j] - load[j]).abs() <= 1e-8 * load[j];
+            && (num[j] / den[j] - load[j]).abs() <= GRADIENT_SHAPE_OF_LOAD * load[j];
         if !ok && status[j] == OK {
             status[j] = MISSES_LOAD;
         }

@@ -90,6 +90,7 @@ use super::bidiagonal::Tgk;
 use super::dqds;
 use super::multishift;
 use super::pencil::energy_factor;
+use super::tolerances::{certificate_width, RAYLEIGH_EXACT, SHAPE_OF_LOAD};
 use super::{make_mode, passive_count, BucklingAnalysis, Method, Mode};
 use crate::alloc;
 use crate::cancel;
@@ -415,7 +416,7 @@ pub fn loads(lengths: &[f64], stiffness: &[f64], count: Option<usize>) -> Result
     v.truncate(take);
     let mut tgk = Tgk::default();
     tgk.setup(lengths, stiffness);
-    let delta = certificate_delta(m);
+    let delta = certificate_width(m);
     // Certificate: exactly j loads below v_j (1 - delta) and j + 1 below v_j (1 + delta),
     // W / 2 loads (two shifts each) per multi-shift sweep.
     let half = multishift::W / 2;
@@ -678,7 +679,7 @@ fn rayleigh_slack(lengths: &[f64], q: &[f64]) -> f64 {
 /// relative of the load, or within the rounding bound of evaluating it from the angles.
 fn is_mode(lengths: &[f64], q: &[f64], rq: f64, load: f64) -> bool {
     let miss = (rq - load).abs();
-    miss <= 1e-6 * load || miss <= rayleigh_slack(lengths, q) * load
+    miss <= SHAPE_OF_LOAD * load || miss <= rayleigh_slack(lengths, q) * load
 }
 
 /// The mode of the joint angles `q` at `load`, or `None` when it fails [`is_mode`] (a shape
@@ -691,7 +692,7 @@ fn checked_mode(lengths: &[f64], stiffness: &[f64], q: &[f64], load: f64) -> Res
     if load > 0.0 && !(rq.is_finite() && is_mode(lengths, &mode.angles, rq, load)) {
         return Ok(None);
     }
-    if (rq - load).abs() > 1e-12 * load || !rq.is_finite() {
+    if (rq - load).abs() > RAYLEIGH_EXACT * load || !rq.is_finite() {
         mode.energy_factor = load;
     }
     Ok(Some(mode))
@@ -810,7 +811,7 @@ fn pipelined(
     let m = n - 1;
     let mut tgk = Tgk::default();
     tgk.setup(lengths, stiffness);
-    let delta = certificate_delta(m);
+    let delta = certificate_width(m);
     let (tx, rx) = std::sync::mpsc::channel::<Vec<f64>>();
     let token = cancel::current();
     let (produced, consumed) = rayon::join(
@@ -904,11 +905,6 @@ fn pipelined(
         }
     }
     Ok(Some(pairs.into_iter().unzip()))
-}
-
-/// Relative half-width of the certificate interval of a load of a chain of `m + 1` links.
-fn certificate_delta(m: usize) -> f64 {
-    1e-13 * (m as f64 / 1e4).sqrt().max(1.0)
 }
 
 fn alloc_copy(q: &[f64], n: usize) -> Result<Vec<f64>> {
