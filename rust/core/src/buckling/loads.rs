@@ -16,6 +16,7 @@
 //! write NaN for every failing row and return all their errors (a sweep that reports each
 //! bad row and computes the rest).
 
+use super::tridiagonal::TridiagonalLu;
 use rayon::prelude::*;
 
 use super::banded::Banded;
@@ -81,121 +82,6 @@ fn resolve(method: Method) -> Method {
     }
 }
 
-/// LU factorisation with partial pivoting of a tridiagonal matrix into reusable buffers:
-/// step for step the factorisation (LAPACK `dgttrf`/`dgttrs`) that the banded solver's mode
-/// shapes use, so the same numbers, without an allocation per chain.
-#[derive(Debug, Default)]
-struct Tri {
-    l: Vec<f64>,
-    u0: Vec<f64>,
-    u1: Vec<f64>,
-    u2: Vec<f64>,
-    low: Vec<f64>,
-    swap: Vec<bool>,
-}
-
-impl Tri {
-    /// Factors the matrix with diagonal `diag(i)`, sub-diagonal `sub(i)` (row `i + 1`,
-    /// column `i`) and super-diagonal `sup(i)`, `i < m - 1`. False if it is not finite.
-    fn factor(
-        &mut self,
-        m: usize,
-        diag: impl Fn(usize) -> f64,
-        sub: impl Fn(usize) -> f64,
-        sup: impl Fn(usize) -> f64,
-    ) -> bool {
-        if self.u0.len() != m {
-            for v in [
-                &mut self.l,
-                &mut self.u0,
-                &mut self.u1,
-                &mut self.u2,
-                &mut self.low,
-            ] {
-                v.resize(m, 0.0);
-            }
-            self.swap.resize(m, false);
-        }
-        // every entry is written below except these (a row of short chains reuses the
-        // buffers without clearing them)
-        self.u2.iter_mut().for_each(|v| *v = 0.0);
-        self.swap.iter_mut().for_each(|v| *v = false);
-        if let Some(v) = self.u1.last_mut() {
-            *v = 0.0;
-        }
-        if let Some(v) = self.low.last_mut() {
-            *v = 0.0;
-        }
-        let mut scale = 0.0f64;
-        for i in 0..m {
-            self.u0[i] = diag(i);
-            scale = scale.max(self.u0[i].abs());
-        }
-        for i in 0..m.saturating_sub(1) {
-            self.low[i] = sub(i);
-            self.u1[i] = sup(i);
-            scale = scale.max(self.low[i].abs()).max(self.u1[i].abs());
-        }
-        let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
-        let (l, u0, u1, u2, low) = (
-            &mut self.l,
-            &mut self.u0,
-            &mut self.u1,
-            &mut self.u2,
-            &self.low,
-        );
-        for i in 0..m.saturating_sub(1) {
-            if low[i].abs() > u0[i].abs() {
-                self.swap[i] = true;
-                let f = u0[i] / low[i];
-                l[i] = f;
-                let (a, b) = (u0[i + 1], u1[i + 1]);
-                u0[i] = low[i];
-                let (old1, old2) = (u1[i], u2[i]);
-                u1[i] = a;
-                u2[i] = b;
-                u0[i + 1] = old1 - f * a;
-                u1[i + 1] = old2 - f * b;
-            } else {
-                if u0[i] == 0.0 {
-                    u0[i] = tiny;
-                }
-                let f = low[i] / u0[i];
-                l[i] = f;
-                u0[i + 1] -= f * u1[i];
-                u1[i + 1] -= f * u2[i];
-            }
-        }
-        if m > 0 && u0[m - 1] == 0.0 {
-            u0[m - 1] = tiny;
-        }
-        u0.iter()
-            .chain(u1.iter())
-            .chain(u2.iter())
-            .all(|v| v.is_finite())
-    }
-
-    fn solve(&self, b: &mut [f64]) {
-        let m = self.u0.len();
-        for i in 0..m.saturating_sub(1) {
-            if self.swap[i] {
-                b.swap(i, i + 1);
-            }
-            b[i + 1] -= self.l[i] * b[i];
-        }
-        for i in (0..m).rev() {
-            let mut v = b[i];
-            if i + 1 < m {
-                v -= self.u1[i] * b[i + 1];
-            }
-            if i + 2 < m {
-                v -= self.u2[i] * b[i + 2];
-            }
-            b[i] = v / self.u0[i];
-        }
-    }
-}
-
 /// Scales `x` to unit max-norm; false when it vanished or is not finite.
 fn normalise(x: &mut [f64]) -> bool {
     let mx = max_abs(x);
@@ -221,7 +107,7 @@ fn normalise(x: &mut [f64]) -> bool {
 struct FirstShape {
     t0: Vec<f64>,
     t1: Vec<f64>,
-    m_lu: Tri,
+    m_lu: TridiagonalLu,
     w: Vec<f64>,
     x: Vec<f64>,
     /// Joint angles of the mode (unit norm with `fy`).

@@ -46,6 +46,7 @@
 //! `q_a = S0_b`, `q_b = -S0_a` (only `dF/dk_a`, `dF/dk_b` are non-zero); with three or more the
 //! zero load is multiple, every one-sided partial derivative is 0 and `degenerate` is set.
 
+use super::tridiagonal::TridiagonalLu;
 use rayon::prelude::*;
 
 use super::banded::Banded;
@@ -88,12 +89,8 @@ pub struct Sensitivity {
     banded: Banded,
     /// The Sturm sweep of the chain (the degeneracy count).
     tgk: Tgk,
-    /// The tridiagonal LU of `M = K' T - lambda I` (row interchanges recorded in `swap`).
-    lo: Vec<f64>,
-    u0: Vec<f64>,
-    u1: Vec<f64>,
-    u2: Vec<f64>,
-    swap: Vec<bool>,
+    /// The tridiagonal LU of `M = K' T - lambda I` (module notes).
+    lu: TridiagonalLu,
     /// Shape and the Sherman-Morrison vector.
     x: Vec<f64>,
     w: Vec<f64>,
@@ -175,32 +172,29 @@ impl Sensitivity {
     fn shape(&mut self, lengths: &[f64], stiffness: &[f64], load: f64) -> bool {
         let n = lengths.len();
         let m = n - 1;
-        for v in [&mut self.lo, &mut self.u0, &mut self.u1, &mut self.u2] {
-            v.clear();
-            v.resize(m, 0.0);
-        }
-        self.swap.clear();
-        self.swap.resize(m, false);
         self.x.clear();
         self.x.resize(m, 0.0);
         // M[i][i] = k_{i+1} (a_i + a_{i+1}) - load, M[i][i+1] = -k_{i+1} a_{i+1},
         // M[i+1][i] = -k_{i+2} a_{i+1}, a_j = 1 / L_j (0-based links and joints).
+        let diag = |i: usize| stiffness[i + 1] * (1.0 / lengths[i] + 1.0 / lengths[i + 1]) - load;
+        let sup = |i: usize| -stiffness[i + 1] * (1.0 / lengths[i + 1]);
+        let sub = |i: usize| -stiffness[i + 2] * (1.0 / lengths[i + 1]);
         let mut scale = 0.0f64;
         for i in 0..m {
             let kp = stiffness[i + 1];
             let (a, b) = (1.0 / lengths[i], 1.0 / lengths[i + 1]);
-            self.u0[i] = kp * (a + b) - load;
-            if i + 1 < m {
-                self.u1[i] = -kp * b;
-                self.lo[i] = -stiffness[i + 2] * b;
-            }
+            let (up, low) = if i + 1 < m {
+                (-kp * b, -stiffness[i + 2] * b)
+            } else {
+                (0.0, 0.0)
+            };
             scale = scale
                 .max(kp * (a + b))
                 .max(load)
-                .max(self.u1[i].abs())
-                .max(self.lo[i].abs());
+                .max(up.abs())
+                .max(low.abs());
         }
-        if !self.factor(scale) {
+        if !self.lu.factor_scaled(m, diag, sub, sup, scale) {
             return false;
         }
         let kappa = stiffness[0] / (lengths[0] * lengths[0]);
@@ -215,7 +209,7 @@ impl Sensitivity {
                 self.w[i] = lengths[0] * suffix / total;
             }
             let mut w = std::mem::take(&mut self.w);
-            self.solve(&mut w);
+            self.lu.solve(&mut w);
             self.w = w;
         }
         // start: the half-sine-like bump s (S - s) over the nodes
@@ -226,7 +220,7 @@ impl Sensitivity {
         }
         for _ in 0..2 {
             let mut x = std::mem::take(&mut self.x);
-            self.solve(&mut x);
+            self.lu.solve(&mut x);
             if kappa > 0.0 {
                 // (M + kappa t e_1^T)^-1 b = u - kappa u_1 / (1 + kappa w_1) w, u = M^-1 b,
                 // scaled by d = 1 + kappa w_1 (which vanishes at the eigenvalue) so that
@@ -245,69 +239,6 @@ impl Sensitivity {
             self.x = x;
         }
         true
-    }
-
-    /// LU with partial pivoting of the tridiagonal in `(lo, u0, u1)`, in place.
-    fn factor(&mut self, scale: f64) -> bool {
-        let m = self.u0.len();
-        let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
-        let (lo, u0, u1, u2, swap) = (
-            &mut self.lo,
-            &mut self.u0,
-            &mut self.u1,
-            &mut self.u2,
-            &mut self.swap,
-        );
-        for i in 0..m.saturating_sub(1) {
-            if lo[i].abs() > u0[i].abs() {
-                swap[i] = true;
-                let f = u0[i] / lo[i];
-                let (a, b) = (u0[i + 1], u1[i + 1]);
-                u0[i] = lo[i];
-                let (o1, o2) = (u1[i], u2[i]);
-                u1[i] = a;
-                u2[i] = b;
-                u0[i + 1] = o1 - f * a;
-                u1[i + 1] = o2 - f * b;
-                lo[i] = f;
-            } else {
-                if u0[i] == 0.0 {
-                    u0[i] = tiny;
-                }
-                let f = lo[i] / u0[i];
-                u0[i + 1] -= f * u1[i];
-                u1[i + 1] -= f * u2[i];
-                lo[i] = f;
-            }
-        }
-        if m > 0 && u0[m - 1] == 0.0 {
-            u0[m - 1] = tiny;
-        }
-        u0.iter()
-            .chain(u1.iter())
-            .chain(u2.iter())
-            .all(|v| v.is_finite())
-    }
-
-    /// Solves `M x = b` in place with the factorisation.
-    fn solve(&self, b: &mut [f64]) {
-        let m = self.u0.len();
-        for i in 0..m.saturating_sub(1) {
-            if self.swap[i] {
-                b.swap(i, i + 1);
-            }
-            b[i + 1] -= self.lo[i] * b[i];
-        }
-        for i in (0..m).rev() {
-            let mut v = b[i];
-            if i + 1 < m {
-                v -= self.u1[i] * b[i + 1];
-            }
-            if i + 2 < m {
-                v -= self.u2[i] * b[i + 2];
-            }
-            b[i] = v / self.u0[i];
-        }
     }
 }
 

@@ -5,9 +5,10 @@
 //! those solves backward stable where an unpivoted (Thomas) elimination can lose every digit.
 //! Hand-written because neither faer nor nalgebra has a banded LU.
 
-/// LU factorisation with partial pivoting of a tridiagonal matrix (LAPACK `dgttrf`/`dgttrs`):
-/// `sub`, `diag`, `sup` are its three diagonals. Pivoting keeps the solve stable for the
-/// indefinite, nearly singular matrices of inverse iteration. O(n).
+/// LU factorisation with partial pivoting of a tridiagonal matrix (LAPACK `dgttrf`/`dgttrs`),
+/// a reusable workspace: factoring again reuses the buffers (no allocation per chain once
+/// sized).
+#[derive(Debug, Clone, Default)]
 pub(crate) struct TridiagonalLu {
     /// Multipliers.
     l: Vec<f64>,
@@ -15,33 +16,82 @@ pub(crate) struct TridiagonalLu {
     u0: Vec<f64>,
     u1: Vec<f64>,
     u2: Vec<f64>,
+    /// The sub-diagonal being eliminated.
+    low: Vec<f64>,
     /// Whether rows `i` and `i + 1` were interchanged.
     swap: Vec<bool>,
 }
 
 impl TridiagonalLu {
-    /// Factorises; `None` when a pivot or multiplier overflows. A zero pivot is replaced by
-    /// `eps * max |entry|` (the usual perturbation of inverse iteration).
+    /// The factorisation of the matrix with diagonals `sub`, `diag`, `sup`; `None` when a
+    /// pivot or a multiplier overflows.
     pub(crate) fn new(sub: &[f64], diag: &[f64], sup: &[f64]) -> Option<Self> {
-        let m = diag.len();
-        let mut u0 = diag.to_vec();
-        let mut u1 = sup.to_vec();
-        u1.push(0.0);
-        let mut u2 = vec![0.0; m];
-        let mut l = vec![0.0; m];
-        let mut swap = vec![false; m];
-        let mut low = sub.to_vec();
-        low.push(0.0);
-        let scale = diag
-            .iter()
-            .chain(sub)
-            .chain(sup)
-            .fold(0.0f64, |a, &v| a.max(v.abs()));
+        let mut lu = TridiagonalLu::default();
+        lu.factor(diag.len(), |i| diag[i], |i| sub[i], |i| sup[i])
+            .then_some(lu)
+    }
+
+    /// Factors the `m x m` matrix with diagonal `diag(i)`, sub-diagonal `sub(i)` (row
+    /// `i + 1`, column `i`) and super-diagonal `sup(i)`, `i < m - 1`. A zero pivot is
+    /// replaced by `eps * max |entry|` (the usual perturbation of inverse iteration). False
+    /// when a pivot or a multiplier is not finite.
+    pub(crate) fn factor(
+        &mut self,
+        m: usize,
+        diag: impl Fn(usize) -> f64,
+        sub: impl Fn(usize) -> f64,
+        sup: impl Fn(usize) -> f64,
+    ) -> bool {
+        let mut scale = 0.0f64;
+        for i in 0..m {
+            scale = scale.max(diag(i).abs());
+        }
+        for i in 0..m.saturating_sub(1) {
+            scale = scale.max(sub(i).abs()).max(sup(i).abs());
+        }
+        self.factor_scaled(m, diag, sub, sup, scale)
+    }
+
+    /// [`TridiagonalLu::factor`] with the zero-pivot perturbation `eps * scale` given.
+    pub(crate) fn factor_scaled(
+        &mut self,
+        m: usize,
+        diag: impl Fn(usize) -> f64,
+        sub: impl Fn(usize) -> f64,
+        sup: impl Fn(usize) -> f64,
+        scale: f64,
+    ) -> bool {
+        for v in [
+            &mut self.l,
+            &mut self.u0,
+            &mut self.u1,
+            &mut self.u2,
+            &mut self.low,
+        ] {
+            v.clear();
+            v.resize(m, 0.0);
+        }
+        self.swap.clear();
+        self.swap.resize(m, false);
+        for i in 0..m {
+            self.u0[i] = diag(i);
+        }
+        for i in 0..m.saturating_sub(1) {
+            self.low[i] = sub(i);
+            self.u1[i] = sup(i);
+        }
         let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
+        let (l, u0, u1, u2, low) = (
+            &mut self.l,
+            &mut self.u0,
+            &mut self.u1,
+            &mut self.u2,
+            &self.low,
+        );
         for i in 0..m.saturating_sub(1) {
             // rows i (u0[i], u1[i], u2[i]) and i+1 (low[i], u0[i+1], u1[i+1])
             if low[i].abs() > u0[i].abs() {
-                swap[i] = true;
+                self.swap[i] = true;
                 let f = u0[i] / low[i];
                 l[i] = f;
                 let (a, b) = (u0[i + 1], u1[i + 1]);
@@ -64,17 +114,10 @@ impl TridiagonalLu {
         if m > 0 && u0[m - 1] == 0.0 {
             u0[m - 1] = tiny;
         }
-        if u0.iter().chain(&u1).chain(&u2).all(|v| v.is_finite()) {
-            Some(TridiagonalLu {
-                l,
-                u0,
-                u1,
-                u2,
-                swap,
-            })
-        } else {
-            None
-        }
+        u0.iter()
+            .chain(u1.iter())
+            .chain(u2.iter())
+            .all(|v| v.is_finite())
     }
 
     /// Solves `A x = b` in place.
