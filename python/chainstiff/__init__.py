@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from ._buckling import *  # noqa: F401,F403
 from ._buckling import __all__ as _buckling_all
-from ._core import Chain, ConvergenceError, InvalidInputError, UnreachableError
+from ._core import Chain
 from ._design import *  # noqa: F401,F403
 from ._design import __all__ as _design_all
 from ._equilibrium import *  # noqa: F401,F403
 from ._equilibrium import __all__ as _equilibrium_all
+from ._errors import ConvergenceError, InvalidInputError, UnreachableError
 from ._options import Follow, Method, OnInvalid
 from ._results import BucklingAnalysis, Curve, Curves, Equilibrium, Event, Mode
 

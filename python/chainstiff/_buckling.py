@@ -12,7 +12,8 @@ from typing import Any, Optional, Sequence, Tuple, get_args
 import numpy as np
 
 from . import _arrays, _core
-from ._core import Chain, InvalidInputError
+from ._core import Chain
+from ._errors import InvalidInputError
 from ._options import Method, OnInvalid
 from ._results import BucklingAnalysis
 

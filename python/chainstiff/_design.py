@@ -19,7 +19,8 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from . import _core
-from ._core import Chain, ConvergenceError, InvalidInputError
+from ._core import Chain
+from ._errors import ConvergenceError, InvalidInputError
 
 __all__ = ["NonDifferentiableWarning", "Gradient", "BatchGradient", "OptimalDesign", "optimize_stiffness"]
 

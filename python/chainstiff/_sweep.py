@@ -12,7 +12,7 @@ from typing import Any, List, Optional
 import numpy as np
 
 from . import _arrays, _core
-from ._core import InvalidInputError
+from ._errors import InvalidInputError
 
 #: Rows per call into the core when a progress bar is shown (curves cost milliseconds each).
 CURVE_CHUNK_ROWS = 256
