@@ -204,3 +204,18 @@ def test_certificate_spans_the_coalesced_eigenspace():
 def test_non_convergence_is_reported():
     with pytest.raises(cs.ConvergenceError, match="max_iter=20"):
         cs.optimize_stiffness(np.ones(200), 1.0, max_iter=20)
+
+
+def test_random_weighted_problems_are_certified_within_tol():
+    # weights and lengths over two decades, free and bounded: at the optimum two modes
+    # coalesce; the certificate (cuts refined to the dual matrix's eigenvectors, multipliers
+    # from an LP solved to 1e-10) bounds the cost within the requested tolerance every time
+    rng = np.random.default_rng(1)
+    for trial in range(16):
+        n = int(rng.integers(2, 30))
+        L = 10.0 ** rng.uniform(-1, 1, n)
+        w = 10.0 ** rng.uniform(-1, 1, n)
+        kw = {"bounds": (0.0, None)} if trial % 3 == 1 else {}
+        d = cs.optimize_stiffness(L, 1.0, weights=w, tol=1e-9, **kw)
+        check_design(d, L, 1.0, w)
+        assert d.duality_gap <= 1e-9, (trial, n, d.duality_gap)

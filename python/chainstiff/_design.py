@@ -468,6 +468,30 @@ def optimize_stiffness(
     A = np.array(coef)
     cuts = np.array([_mode_cut(Ln, q) for q in A @ Q])
     lb, cw = _dual_bound(scipy, cuts, w, xlo, xhi)
+    # the dual matrix on the cluster's span is S = sum_j c_j a_j a_j^T (a_j: cut j's
+    # coefficients there); its eigenvectors are the cuts that the fixed angles only
+    # approximate: add them and solve again while the bound improves
+    for _ in range(4 if len(cluster) > 1 else 0):
+        cost_now = float(np.dot(w, x))
+        if cost_now <= 0 or (cost_now - lb) / cost_now <= 0.1 * tol:
+            break
+        Ac = A[:, cluster]
+        S = (Ac * cw[:, None]).T @ Ac
+        ev, V = np.linalg.eigh(S)
+        new = []
+        for j in range(len(cluster)):
+            if ev[j] > 1e-12 * max(float(ev[-1]), 1e-300):
+                c = np.zeros(len(modes))
+                c[cluster] = V[:, j]
+                new.append(c)
+        if not new:
+            break
+        A2 = np.vstack([A, np.array(new)])
+        cuts2 = np.vstack([cuts, [_mode_cut(Ln, q) for q in np.array(new) @ Q]])
+        lb2, cw2 = _dual_bound(scipy, cuts2, w, xlo, xhi)
+        if lb2 <= lb:
+            break
+        A, cuts, lb, cw = A2, cuts2, lb2, cw2
     per_mode = (A * A).T @ cw  # each cut's weight shared among its modes by c_i^2
     big_w = 1e-9 * max(float(per_mode.max()), 1e-300)
     active = tuple(m for m, c in zip(modes, per_mode) if c > big_w)
@@ -567,7 +591,9 @@ def _dual_bound(scipy: Any, G: np.ndarray, w: np.ndarray, xlo: np.ndarray, xhi: 
     from scipy.optimize import linprog
 
     bnds = [(float(a), None if not np.isfinite(b) else float(b)) for a, b in zip(xlo, xhi)]
-    res = linprog(w, A_ub=-G, b_ub=-np.ones(len(G)), bounds=bnds, method="highs")
+    # HiGHS's default tolerances (1e-7) would leave multipliers that certify only to ~1e-8
+    res = linprog(w, A_ub=-G, b_ub=-np.ones(len(G)), bounds=bnds, method="highs",
+                  options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10})
     if res.status != 0 or res.ineqlin is None:
         return 0.0, np.zeros(len(G))
     c = np.maximum(-np.asarray(res.ineqlin.marginals, dtype=float), 0.0)
@@ -671,7 +697,9 @@ def _barrier(
     mu = _MU
     while it < max_iter:
         steps = stalled = 0
-        final = nu / t < tol * float(np.dot(w, x))
+        # the last centring ends at nu / t in [tol/16, tol/4] of the cost (t grows by mu = 4):
+        # the primal gap leaves room for the certificate's own rounding within tol
+        final = nu / t < 0.25 * tol * float(np.dot(w, x))
         while it < max_iter:
             core_check()
             it += 1
