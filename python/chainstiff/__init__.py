@@ -8,11 +8,13 @@ pure-NumPy twin of the same functions.
 
 from __future__ import annotations
 
+from ._branches import branches
 from ._buckling import *  # noqa: F401,F403
 from ._buckling import __all__ as _buckling_all
 from ._core import Chain
 from ._design import *  # noqa: F401,F403
 from ._design import __all__ as _design_all
+from ._diagram import BifurcationDiagram, Branch, SpecialPoint
 from ._equilibrium import *  # noqa: F401,F403
 from ._equilibrium import __all__ as _equilibrium_all
 from ._errors import ConvergenceError, InvalidInputError, UnreachableError
@@ -44,6 +46,10 @@ __all__ = [
     "Method",
     "Follow",
     "OnInvalid",
+    "BifurcationDiagram",
+    "Branch",
+    "SpecialPoint",
+    "branches",
     "reference",  # noqa: F405 (lazy, see __getattr__)
     *_buckling_all,
     *_equilibrium_all,

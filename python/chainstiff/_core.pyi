@@ -6,6 +6,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, final
 import numpy as np
 import numpy.typing as npt
 
+from ._diagram import BifurcationDiagram
 from ._errors import ConvergenceError as ConvergenceError
 from ._errors import InvalidInputError as InvalidInputError
 from ._errors import UnreachableError as UnreachableError
@@ -17,6 +18,7 @@ __all__ = [
     "equilibrium_under_force", "tip_stiffness", "force_deflection", "force_deflection_curves",
     "critical_forces_at", "buckling_loads", "force_deflection_rows_at", "MAX_THREADS", "OPTIONS",
     "barrier_logdet", "barrier_matrix", "critical_force_gradient", "critical_force_gradients",
+    "branches",
 ]
 
 #: Largest accepted ``threads=`` of the parallel batch functions.
@@ -141,3 +143,6 @@ def critical_force_gradients(
 # stiffness-allocation barrier: log det W(x), and (log det W, M (n, n)); None when infeasible
 def barrier_logdet(lengths: npt.ArrayLike, x: npt.ArrayLike) -> Optional[float]: ...
 def barrier_matrix(lengths: npt.ArrayLike, x: npt.ArrayLike) -> Optional[Tuple[float, npt.NDArray[np.float64]]]: ...
+# bifurcation diagrams (rust/py/src/branches.rs): the binding builds the chainstiff._diagram objects
+def branches(chain: _ChainLike, dx_max: float, count: Optional[int] = None, *, dx_min: Optional[float] = None,
+             resolution: Optional[int] = None, load_max: Optional[float] = None) -> BifurcationDiagram: ...

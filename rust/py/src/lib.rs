@@ -5,6 +5,7 @@
 use pyo3::exceptions::PyImportError;
 use pyo3::prelude::*;
 
+mod branches;
 mod buckling;
 mod chain;
 mod convert;
@@ -35,6 +36,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     chain::register(m)?;
     buckling::register(m)?;
     equilibrium::register(m)?;
+    branches::register(m)?;
     sweep::register(m)?;
     m.add("MAX_THREADS", pool::MAX_THREADS)?;
     convert::register_options(m)?;

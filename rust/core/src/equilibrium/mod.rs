@@ -11,11 +11,13 @@
 //! - [`curve`]: displacement sweeps (`stable` continuation with branch switching, `global`).
 //! - [`events`]: quasi-buckling detection and jump classification.
 //! - [`batch`]: many curves in parallel.
+//! - [`branches`]: bifurcation diagrams (every branch, its folds and bifurcation points).
 //!
 //! The pure-NumPy twin `chainstiff.reference` follows the same rules and tolerances.
 
 pub mod batch;
 pub mod bordered;
+pub mod branches;
 pub mod curve;
 pub mod descent;
 pub mod events;

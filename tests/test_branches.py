@@ -1,0 +1,307 @@
+"""Bifurcation diagrams (``cs.branches``): against the paper (Table 3's loads), the grid search
+of equilibria, the stable curve's buckling event, the NumPy reference twin, and as a result
+object (validation, repr, frames, pickling, Ctrl-C, the GIL)."""
+
+from __future__ import annotations
+
+import copy
+import doctest
+import math
+import pickle
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import chainstiff as cs
+import numpy as np
+import pytest
+from chainstiff.demo import TABLE1_Z, three_link_initial
+
+TABLE3 = [0.9240, 2.3057, 3.5203]
+
+
+def z_chain() -> cs.Chain:
+    return cs.Chain([1, 1, 1], [0, 1, 1], three_link_initial(math.pi / 10, -math.pi / 10))
+
+
+@pytest.fixture(scope="module")
+def four() -> cs.BifurcationDiagram:
+    return cs.branches(cs.Chain.uniform(4), 1.5)
+
+
+@pytest.fixture(scope="module")
+def zdiag() -> cs.BifurcationDiagram:
+    return cs.branches(z_chain(), 0.3)
+
+
+def _target(c: cs.Chain, d: float) -> np.ndarray:
+    th = np.cumsum(c.initial_angles)
+    return np.array([np.sum(c.lengths * np.cos(th)) - d, np.sum(c.lengths * np.sin(th))])
+
+
+def crossings(c: cs.Chain, d: cs.BifurcationDiagram, dx: float) -> list:
+    """Each crossing of ``dx`` by a branch, polished by the reference's KKT Newton (independent
+    of the core): ``(angles, F, index)``."""
+    from chainstiff.reference.chain import _as_chain
+    from chainstiff.reference.kkt import _kkt_newton
+
+    rc = _as_chain(c)
+    out = []
+    for b in d.branches:
+        for i in range(len(b) - 1):
+            d0, d1 = b.dx[i], b.dx[i + 1]
+            if d0 == d1 or (d0 - dx) * (d1 - dx) > 0 or (d1 == dx and i + 2 < len(b)):
+                continue
+            s = (dx - d0) / (d1 - d0)
+            q = b.angles[i] + s * (b.angles[i + 1] - b.angles[i])
+            F = np.array([b.fx[i] + s * (b.fx[i + 1] - b.fx[i]), b.fy[i] + s * (b.fy[i + 1] - b.fy[i])])
+            q, F, ok = _kkt_newton(rc, _target(c, dx), q, F)
+            assert ok, f"a crossing at dx={dx} is not an equilibrium"
+            out.append((q, F, int(b.index[i] if s < 0.5 else b.index[i + 1])))
+    return out
+
+
+def _same(c: cs.Chain, q1, f1, q2, f2) -> bool:
+    dq = np.asarray(q1) - np.asarray(q2)
+    passive = np.asarray(c.stiffness) == 0
+    dq[passive] = (dq[passive] + np.pi) % (2 * np.pi) - np.pi
+    return bool(np.max(np.abs(dq)) < 1e-6 and np.linalg.norm(np.asarray(f1) - f2) < 1e-6 * (1 + np.linalg.norm(f1)))
+
+
+def assert_agrees_with_grid(c: cs.Chain, d: cs.BifurcationDiagram, dx: float) -> None:
+    """Every crossing within the grid's domain is an equilibrium ``cs.equilibria`` finds, of the
+    kind its index says; every equilibrium it finds (load in the window) is a crossing."""
+    eqs = cs.equilibria(c, dx)
+    xs = crossings(c, d, dx)
+    free = c.n - 2
+    active = np.asarray(c.stiffness) != 0
+    for q, F, idx in xs:
+        if np.any(np.abs(q - c.initial_angles)[active] >= np.pi - 1e-2):
+            continue  # a spring wound past pi: outside the grid's domain
+        match = [e for e in eqs if _same(c, q, F, e.angles, [e.fx, e.fy])]
+        assert match, f"dx={dx}: branch state {q} is not found by the grid"
+        want = {"min": idx == 0, "max": idx == free, "saddle": 0 < idx < free}[match[0].kind]
+        assert want, f"dx={dx}: index {idx}, grid kind {match[0].kind}"
+    for e in eqs:
+        if abs(e.fx) <= d.load_max:
+            assert any(_same(c, q, F, e.angles, [e.fx, e.fy]) for q, F, _ in xs), (
+                f"dx={dx}: the grid's {e.label} {e.kind} at load {e.axial_load} is not on the diagram")
+
+
+# ------------------------------------------------------------------------------------------
+# the paper's chains
+# ------------------------------------------------------------------------------------------
+def test_four_link_pairs_leave_at_table3_loads(four):
+    modes = cs.buckling_modes(cs.Chain.uniform(4))
+    assert [p.kind for p in four.points] == ["bifurcation"] * 3
+    for i, p in enumerate(four.points):
+        assert p.dx == 0.0
+        assert p.load == pytest.approx(TABLE3[i], abs=5e-5)
+        assert p.load == pytest.approx(modes.modes[i].load, rel=1e-12)
+        assert p.branches == (0, 2 * i + 1, 2 * i + 2)
+        np.testing.assert_array_equal(p.angles, 0.0)
+    assert [b.label for b in four.branches] == ["straight", "U+", "U-", "ZU+", "ZU-", "Z+", "Z-"]
+    for i, b in enumerate(four.branches[1:]):
+        assert b.dx[0] == 0.0 and b.dx[-1] == 1.5 and b.end == "dx-max"
+        assert b.axial_load[0] == pytest.approx(TABLE3[i // 2], abs=5e-5)
+        assert set(b.index.tolist()) == {i // 2}
+        assert b.stable.all() == (i // 2 == 0)
+    straight = four.branches[0]
+    assert straight.index.tolist() == [0, 0, 1, 2, 3]
+    assert np.all(np.isinf(straight.stiffness))
+
+
+@pytest.mark.parametrize("dx", [0.05, 0.5, 1.0, 1.5])
+def test_four_link_branches_pass_through_the_six_equilibria_of_the_grid(four, dx):
+    assert len(crossings(cs.Chain.uniform(4), four, dx)) == 6
+    assert_agrees_with_grid(cs.Chain.uniform(4), four, dx)
+
+
+def test_mirror_branches_are_mirror_images(four):
+    for plus, minus in zip(four.branches[1::2], four.branches[2::2]):
+        np.testing.assert_array_equal(minus.angles, -plus.angles)
+        np.testing.assert_array_equal(minus.fy, -plus.fy)
+        np.testing.assert_array_equal(minus.axial_load, plus.axial_load)
+
+
+def test_z_chain_breaks_symmetry_where_the_stable_curve_buckles(zdiag):
+    (bp,) = [p for p in zdiag.points if p.kind == "bifurcation"]
+    curve = cs.force_deflection(z_chain(), np.linspace(0, 0.1, 11))
+    (ev,) = [e for e in curve.events if e.kind == "buckling"]
+    assert bp.dx == pytest.approx(ev.dx, abs=1e-8)
+    assert bp.load == pytest.approx(ev.axial_load, abs=1e-8)
+    assert bp.dx == pytest.approx(0.04, abs=1e-3)
+    sym, a, b = (zdiag.branches[i] for i in bp.branches)
+    assert sym.index[0] == 0 and sym.index[-1] == 1
+    assert sorted([a.label, b.label]) == ["U+", "U-"]
+    assert a.stable[1:].all() and b.stable[1:].all()
+    assert a.dx[0] == b.dx[0] == bp.dx
+
+
+@pytest.mark.parametrize("dx", [0.02, 0.1, 0.3])
+def test_z_chain_agrees_with_the_grid(zdiag, dx):
+    assert_agrees_with_grid(z_chain(), zdiag, dx)
+
+
+def test_table1_z_shape_has_a_fold_and_limit_points():
+    c = cs.Chain([1] * 4, [1] * 4, TABLE1_Z)
+    d = cs.branches(c, 1.2)
+    kinds = {p.kind for p in d.points}
+    assert {"fold", "limit-point"} <= kinds
+    ref = cs.reference
+    for p in d.points:
+        b = d.branches[p.branches[0]]
+        i = int(np.flatnonzero(b.dx == p.dx)[0])
+        if p.kind == "fold":
+            assert (b.dx[i - 1] - p.dx) * (b.dx[i + 1] - p.dx) > 0
+            assert abs(int(b.index[i - 1]) - int(b.index[i + 1])) == 1
+        if p.kind == "limit-point":
+            k = ref.tip_stiffness(c, p.angles, p.fx, p.fy)[0, 0]
+            assert abs(k) < 1e-8
+    for dx in (0.1, 0.6, 1.2):
+        assert_agrees_with_grid(c, d, dx)
+
+
+# ------------------------------------------------------------------------------------------
+# the result objects
+# ------------------------------------------------------------------------------------------
+def test_docstring_example_runs():
+    finder = doctest.DocTestFinder()
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    for test in finder.find(cs.branches, "branches", globs={}):
+        runner.run(test)
+    assert runner.failures == 0 and runner.tries >= 6
+
+
+def test_results_are_frozen_read_only_and_pickle_by_value(zdiag):
+    b = zdiag.branches[0]
+    for arr in (b.dx, b.fx, b.angles, b.index, b.stable, zdiag.points[0].angles):
+        assert not arr.flags.writeable
+    with pytest.raises(ValueError):
+        b.dx[0] = 1.0
+    with pytest.raises(AttributeError):
+        b.label = "x"  # type: ignore[misc]
+    for other in (pickle.loads(pickle.dumps(zdiag)), copy.deepcopy(zdiag)):
+        assert other == zdiag
+        assert not other.branches[0].dx.flags.writeable
+    assert zdiag != cs.branches(z_chain(), 0.2)
+    with pytest.raises(TypeError):
+        hash(zdiag)
+
+
+def test_repr_frames_and_iteration(zdiag):
+    text = repr(zdiag)
+    assert text.startswith("BifurcationDiagram(4 branches, 1 bifurcation")
+    assert "bifurcation at dx=0.0407353, load=1.01225, branches [0, 1, 2]" in text
+    assert repr(zdiag.points[0]).startswith("SpecialPoint('bifurcation' at dx=0.0407")
+    assert "<table>" in zdiag._repr_html_()
+    assert len(zdiag) == 4 and list(zdiag) == list(zdiag.branches)
+    pytest.importorskip("pandas")
+    f = zdiag.to_frame()
+    assert len(f) == sum(len(b) for b in zdiag.branches)
+    assert list(f.columns[:11]) == ["branch", "point", "dx", "fx", "fy", "axial_load", "energy", "stiffness",
+                                    "index", "stable", "label"]
+    assert list(f.columns[11:]) == ["q1", "q2", "q3"]
+    np.testing.assert_array_equal(f[f.branch == 1].dx.to_numpy(), zdiag.branches[1].dx)
+    pf = zdiag.points_frame()
+    assert list(pf.kind) == [p.kind for p in zdiag.points]
+    assert pf.branches.iloc[0] == (0, 1, 2)
+    assert len(zdiag.branches[1].to_frame()) == len(zdiag.branches[1])
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(dx_max="1"), "dx_max"),
+        (dict(dx_max=float("nan")), "dx_max"),
+        (dict(dx_max=True), "dx_max"),
+        (dict(dx_max=1j), "dx_max"),
+        (dict(dx_max=np.complex128(1)), "dx_max"),
+        (dict(dx_max=0.0), "dx_max"),
+        (dict(dx_max=9.0), "dx_max"),
+        (dict(dx_max=1.0, count=0), "count"),
+        (dict(dx_max=1.0, count=4), "count"),
+        (dict(dx_max=1.0, count=1.5), "count"),
+        (dict(dx_max=1.0, count=-2), "count"),
+        (dict(dx_max=1.0, dx_min=0.2), "dx_min"),
+        (dict(dx_max=1.0, dx_min="a"), "dx_min"),
+        (dict(dx_max=1.0, resolution=5), "resolution"),
+        (dict(dx_max=1.0, resolution=-5), "resolution"),
+        (dict(dx_max=1.0, resolution=2.5), "resolution"),
+        (dict(dx_max=1.0, load_max=0.0), "load_max"),
+        (dict(dx_max=1.0, load_max=float("inf")), "load_max"),
+    ],
+)
+def test_bad_arguments_are_named(kwargs, name):
+    with pytest.raises(cs.InvalidInputError, match=rf"^{name}\b"):
+        cs.branches(cs.Chain.uniform(4), **kwargs)
+
+
+def test_bad_chains_are_refused():
+    with pytest.raises(cs.InvalidInputError, match="count applies to straight chains"):
+        cs.branches(z_chain(), 0.5, 2)
+    with pytest.raises(cs.InvalidInputError, match="mechanism"):
+        cs.branches(cs.Chain([1, 1, 1], [0, 0, 1]), 0.5)
+    with pytest.raises(cs.InvalidInputError, match="chain must be"):
+        cs.branches("chain", 0.5)  # type: ignore[arg-type]
+    d = cs.branches(([1, 1, 1], [0, 1, 1]), 0.2)  # a tuple is a chain
+    assert [p.kind for p in d.points] == ["bifurcation", "bifurcation"]
+
+
+def test_gil_is_released_during_a_long_diagram():
+    chain = cs.Chain.uniform(400, 1 / 400, 400.0, passive_base=True)
+    ticks = []
+    done = threading.Event()
+
+    def tick():
+        while not done.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.001)
+
+    t = threading.Thread(target=tick)
+    t.start()
+    t0 = time.perf_counter()
+    try:
+        cs.branches(chain, 0.4, 5, resolution=400)
+    finally:
+        done.set()
+        t.join()
+    t1 = time.perf_counter()
+    during = [x for x in ticks if t0 < x < t1]
+    # the other thread ran all along (a held GIL would leave it a tick per switch interval)
+    assert len(during) > 0.2 * (t1 - t0) / 0.001 * 0.5
+
+
+_SIGINT = """
+import json, os, signal, threading, time
+import chainstiff as cs
+c = cs.Chain.uniform(3000, 1 / 3000, 3000.0, passive_base=True)
+fired = []
+def fire():
+    time.sleep(0.5)
+    fired.append(time.perf_counter())
+    os.kill(os.getpid(), signal.SIGINT)
+threading.Thread(target=fire, daemon=True).start()
+try:
+    cs.branches(c, 0.8, 40, resolution=2000)
+    out = {"interrupted": False}
+except KeyboardInterrupt:
+    out = {"interrupted": True, "latency": time.perf_counter() - fired[0]}
+out["after"] = [p.load for p in cs.branches(cs.Chain.uniform(4), 0.1).points]
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="signals to self")
+def test_ctrl_c_stops_a_long_diagram_and_leaves_the_process_usable():
+    import json
+
+    p = subprocess.run([sys.executable, "-c", textwrap.dedent(_SIGINT)], capture_output=True, text=True,
+                       timeout=120)
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["interrupted"], out
+    assert out["latency"] < 2.0, out
+    assert out["after"] == pytest.approx([0.9240275912959031, 2.305657727692, 3.520314681], rel=1e-9)
+    assert "PanicException" not in p.stderr
