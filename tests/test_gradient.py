@@ -268,3 +268,19 @@ def test_batch_degenerate_flags_match_single_calls_and_the_spectrum(n):
         gs = cs.critical_force(cs.Chain(L[r], K[r]), gradient=True)
         assert gs.degenerate == g.degenerate[r] and gs.force == g[0][r]
         assert np.array_equal(gs.d_stiffness, g[2][r]) and np.array_equal(gs.d_lengths, g[1][r])
+
+
+def test_batch_gradient_row_offset_progress_and_threads():
+    # one core call for the whole batch: errors name row_offset + row, a progress bar
+    # changes nothing, and every thread count gives the same bits
+    rng = np.random.default_rng(3)
+    L = 10.0 ** rng.uniform(-1, 1, (70_000, 4))
+    K = 10.0 ** rng.uniform(-1, 1, (70_000, 4))
+    g1 = cs.critical_forces(L, K, gradient=True, threads=1)
+    g2 = cs.critical_forces(L, K, gradient=True, threads=2, progress=True)
+    for a, b in zip(g1, g2):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(g1[0], cs.critical_forces(L, K))
+    K[65_540, 2] = -1.0
+    with pytest.raises(cs.InvalidInputError, match=r"^row 65640: stiffness\[2\]"):
+        cs.critical_forces(L, K, gradient=True, row_offset=100)

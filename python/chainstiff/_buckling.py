@@ -264,7 +264,7 @@ def critical_forces(
     if gradient:
         from ._design import critical_forces_gradient
 
-        return critical_forces_gradient(L, K, threads, on_invalid, progress)
+        return critical_forces_gradient(L, K, threads, on_invalid, progress, row_offset)
 
     if not progress:
         out = _core.critical_forces(L, K, threads, on_invalid, row_offset=row_offset)

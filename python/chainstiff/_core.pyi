@@ -131,14 +131,15 @@ def force_deflection_rows_at(
 def critical_force_gradient(
     chain: _ChainLike,
 ) -> Tuple[float, npt.NDArray[np.float64], npt.NDArray[np.float64], bool]: ...
-# (F (B,), dL (B, n), dk (B, n), degenerate (B,)) for rows start..stop
+# (F (B,), dL (B, n), dk (B, n), degenerate (B,)) of the batch
 def critical_force_gradients(
     lengths: npt.ArrayLike,
     stiffness: npt.ArrayLike,
     threads: Optional[int] = None,
     on_invalid: str = ...,
-    start: Optional[int] = None,
-    stop: Optional[int] = None,
+    *,
+    row_offset: Optional[int] = None,
+    progress: Optional[Callable[[int], object]] = None,
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]: ...
 # stiffness-allocation barrier: log det W(x), and (log det W, M (n, n)); None when infeasible
 def barrier_logdet(lengths: npt.ArrayLike, x: npt.ArrayLike) -> Optional[float]: ...

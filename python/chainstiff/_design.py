@@ -111,30 +111,23 @@ def critical_force_gradient(chain: Chain) -> Gradient:
 
 
 def critical_forces_gradient(
-    L: np.ndarray, K: np.ndarray, threads: Optional[int], on_invalid: str, progress: bool
+    L: np.ndarray, K: np.ndarray, threads: Optional[int], on_invalid: str, progress: bool,
+    row_offset: int = 0,
 ) -> BatchGradient:
-    """Batch gradients (see :func:`chainstiff.critical_forces`), in chunks of ``CHUNK_ROWS``."""
-    if L.ndim != 2 or (L.shape[0] <= CHUNK_ROWS and not progress):
-        f, dl, dk, deg = _core.critical_force_gradients(L, K, threads, on_invalid)
+    """Batch gradients (see :func:`chainstiff.critical_forces`): one core call, the progress
+    bar advancing from the calling thread while the workers run."""
+    if not progress:
+        f, dl, dk, deg = _core.critical_force_gradients(L, K, threads, on_invalid, row_offset=row_offset)
     else:
-        rows, n = L.shape
-        f, dl, dk = np.empty(rows), np.empty((rows, n)), np.empty((rows, n))
-        deg = np.zeros(rows, dtype=bool)
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
+        from tqdm.auto import tqdm
 
-            bar = tqdm(total=rows, unit="chain", desc="critical_forces")
+        bar = tqdm(total=L.shape[0], unit="chain", desc="critical_forces")
         try:
-            for start in range(0, rows, CHUNK_ROWS):
-                stop = min(rows, start + CHUNK_ROWS)
-                r = _core.critical_force_gradients(L, K, threads, on_invalid, start, stop)
-                f[start:stop], dl[start:stop], dk[start:stop], deg[start:stop] = r
-                if bar is not None:
-                    bar.update(stop - start)
+            f, dl, dk, deg = _core.critical_force_gradients(
+                L, K, threads, on_invalid, row_offset=row_offset,
+                progress=lambda done: bar.update(done - bar.n))
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
     if deg.any():
         rows_ = np.flatnonzero(deg)
         _warn_degenerate(f"critical_forces rows {rows_[:5].tolist()}{' ...' if len(rows_) > 5 else ''}")

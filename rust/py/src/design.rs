@@ -7,7 +7,9 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::chain::ChainArg;
-use crate::convert::{arr2, opt_index_arg, opt_int_arg, shape_str, Opt};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use crate::convert::{arr2, check_bytes, opt_index_arg, opt_int_arg, shape_str, Opt};
 use crate::errors::{invalid, Result};
 use crate::run::{self, Work};
 
@@ -43,26 +45,25 @@ fn critical_force_gradient<'py>(py: Python<'py>, chain: ChainArg<'py>) -> Result
     ))
 }
 
-/// ``(F (B,), dL (B, n), dk (B, n), degenerate (B,))`` for rows ``start..stop`` of the
-/// ``(B, n)`` arrays. See ``chainstiff.critical_forces(..., gradient=True)``.
+/// ``(F (B,), dL (B, n), dk (B, n), degenerate (B,))`` of the ``(B, n)`` arrays, in one
+/// parallel call; errors name row ``row_offset + b``; ``progress``, if given, is called with
+/// the rows done so far while a long batch runs (every 20 ms) and once at the end. See
+/// ``chainstiff.critical_forces(..., gradient=True)``.
 #[pyfunction]
-#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid=Opt(OnInvalid::Raise), start=None, stop=None))]
+#[pyo3(signature = (lengths, stiffness, threads=None, on_invalid=Opt(OnInvalid::Raise), *, row_offset=None, progress=None))]
 fn critical_force_gradients<'py>(
     py: Python<'py>,
     lengths: &Bound<'py, PyAny>,
     stiffness: &Bound<'py, PyAny>,
     threads: Option<&Bound<'py, PyAny>>,
     on_invalid: Opt<OnInvalid>,
-    start: Option<&Bound<'py, PyAny>>,
-    stop: Option<&Bound<'py, PyAny>>,
+    row_offset: Option<&Bound<'py, PyAny>>,
+    progress: Option<&Bound<'py, PyAny>>,
 ) -> Result<GradB<'py>> {
     let oi = on_invalid.0;
     let threads = crate::pool::check_threads(opt_int_arg(threads, "threads")?)?;
-    let start = opt_index_arg(start, "start", 0)?;
-    let stop = match stop {
-        Some(s) if !s.is_none() => Some(opt_index_arg(Some(s), "stop", 0)?),
-        _ => None,
-    };
+    let row_offset = opt_index_arg(row_offset, "row_offset", 0)?;
+    let progress = progress.filter(|p| !p.is_none());
     let l = arr2(lengths, "lengths")?;
     let k = arr2(stiffness, "stiffness")?;
     if l.shape() != k.shape() {
@@ -72,16 +73,13 @@ fn critical_force_gradients<'py>(
             shape_str(k.shape())
         )));
     }
-    let (rows, n) = (l.shape()[0], l.shape()[1]);
-    let stop = stop.unwrap_or(rows).min(rows);
-    let start = start.min(stop);
+    let (b, n) = (l.shape()[0], l.shape()[1]);
     let (lv, kv) = (l.as_array(), k.as_array());
     let (ls, ks) = match (lv.as_slice(), kv.as_slice()) {
         (Some(a), Some(b)) => (a, b),
         _ => return Err(invalid("lengths and stiffness must be C-contiguous")),
     };
-    let (ls, ks) = (&ls[start * n..stop * n], &ks[start * n..stop * n]);
-    let b = stop - start;
+    check_bytes("the gradients", n, (b as u128) * (2 * n as u128 + 2) * 8)?;
     let mut f = vec![0.0; b];
     let mut dl = vec![0.0; b * n];
     let mut dk = vec![0.0; b * n];
@@ -91,15 +89,33 @@ fn critical_force_gradients<'py>(
         Work::Inline => Work::Short,
         w => w,
     };
-    run::borrowed(py, work, threads, || {
-        let out = GradientsOut {
-            force: &mut f,
-            d_lengths: &mut dl,
-            d_stiffness: &mut dk,
-            degenerate: &mut dg,
+    let done = AtomicUsize::new(0);
+    {
+        let done = &done;
+        let job = || {
+            let out = GradientsOut {
+                force: &mut f,
+                d_lengths: &mut dl,
+                d_stiffness: &mut dk,
+                degenerate: &mut dg,
+                done: Some(done),
+            };
+            sensitivity::critical_force_gradients(ls, ks, n, out, oi, row_offset)
         };
-        sensitivity::critical_force_gradients(ls, ks, n, out, oi, start)
-    })??;
+        match progress {
+            None => run::borrowed(py, work, threads, job)??,
+            Some(p) => {
+                let p = p.clone().unbind();
+                let mut tick = move |py: Python<'_>| -> PyResult<()> {
+                    p.call1(py, (done.load(Ordering::Relaxed),)).map(drop)
+                };
+                run::borrowed_ticking(py, work, threads, job, Some(&mut tick))??
+            }
+        }
+    };
+    if let Some(p) = progress {
+        p.call1((done.load(Ordering::Relaxed),))?;
+    }
     let shape = [b, n];
     let dl = PyArray1::from_vec(py, dl).reshape(shape)?;
     let dk = PyArray1::from_vec(py, dk).reshape(shape)?;

@@ -772,6 +772,8 @@ pub struct GradientsOut<'a> {
     pub d_lengths: &'a mut [f64],
     pub d_stiffness: &'a mut [f64],
     pub degenerate: &'a mut [bool],
+    /// Counts the rows finished as the work proceeds (a progress bar reads it).
+    pub done: Option<&'a std::sync::atomic::AtomicUsize>,
 }
 
 /// Critical forces and their derivatives for each row of the row-major `(B, n)` arrays, in
@@ -811,6 +813,7 @@ pub fn critical_force_gradients(
         )));
     }
     let token = cancel::current();
+    let counter = out.done;
     let first_err: std::sync::Mutex<Option<(usize, Error)>> = std::sync::Mutex::new(None);
     let record = |row: usize, e: Error| {
         if let Ok(mut g) = first_err.lock() {
@@ -920,6 +923,9 @@ pub fn critical_force_gradients(
                             }
                         }
                     }
+                }
+                if let Some(d) = counter {
+                    d.fetch_add(f.len(), std::sync::atomic::Ordering::Relaxed);
                 }
             },
         );
