@@ -24,9 +24,6 @@ from ._errors import ConvergenceError, InvalidInputError
 
 __all__ = ["NonDifferentiableWarning", "Gradient", "BatchGradient", "OptimalDesign", "optimize_stiffness"]
 
-#: Rows per call into the core for batch gradients (bounds the time between Ctrl-C checks).
-CHUNK_ROWS = 1 << 16
-
 
 class NonDifferentiableWarning(UserWarning):
     """The lowest buckling load is (numerically) double, so the critical force has no
