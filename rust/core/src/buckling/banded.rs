@@ -245,6 +245,16 @@ impl Banded {
     /// invalid chain is [`crate::Error::InvalidInput`]).
     pub fn critical_force(&mut self, lengths: &[f64], stiffness: &[f64]) -> Result<f64> {
         crate::chain::validate(lengths, stiffness)?;
+        self.critical_force_valid(lengths, stiffness)
+    }
+
+    /// [`Banded::critical_force`] of a chain already validated (a [`crate::Chain`]): no
+    /// second pass over the input.
+    pub(crate) fn critical_force_valid(
+        &mut self,
+        lengths: &[f64],
+        stiffness: &[f64],
+    ) -> Result<f64> {
         if passive_count(stiffness) >= 2 {
             return Ok(0.0);
         }

@@ -213,11 +213,12 @@ pub fn critical_force(chain: &Chain, method: Method) -> Result<f64> {
     match method {
         Method::Paper => paper::analysis(l, k, Some(1)).map(|a| a.critical_force),
         Method::Dense => dense::analysis(l, k, Some(1)).map(|a| a.critical_force),
-        Method::Banded => banded::critical_force(l, k),
+        // a Chain is validated: the banded solver skips its own check
+        Method::Banded => banded::Banded::new().critical_force_valid(l, k),
         // where the banded iteration cannot resolve the load, every load by dqds (relatively
         // accurate and certified, O(n^2): bounded in n) rather than the dense pencil (which
         // is accurate only to eps times the largest load)
-        Method::Auto => match banded::critical_force(l, k) {
+        Method::Auto => match banded::Banded::new().critical_force_valid(l, k) {
             Err(Error::NoConvergence { .. } | Error::Breakdown { .. }) if chain.n() <= 2000 => {
                 spectrum::loads(l, k, Some(1)).map(|v| v.first().copied().unwrap_or(0.0))
             }
