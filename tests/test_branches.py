@@ -18,6 +18,8 @@ import chainstiff as cs
 import numpy as np
 import pytest
 from chainstiff.demo import TABLE1_Z, three_link_initial
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 TABLE3 = [0.9240, 2.3057, 3.5203]
 
@@ -239,6 +241,15 @@ def test_bad_arguments_are_named(kwargs, name):
         cs.branches(cs.Chain.uniform(4), **kwargs)
 
 
+def test_a_chain_straight_to_round_off_is_straight():
+    nearly = cs.branches(cs.Chain([1, 1.25, 0.75], [2, 1, 1], [0, 0, 3e-29]), 0.3)
+    exact = cs.branches(cs.Chain([1, 1.25, 0.75], [2, 1, 1]), 0.3)
+    assert [p.kind for p in nearly.points] == ["bifurcation"] * 2
+    for a, b in zip(nearly.points, exact.points):
+        assert a.load == pytest.approx(b.load, rel=1e-12)
+    assert [b.label for b in nearly.branches] == [b.label for b in exact.branches]
+
+
 def test_bad_chains_are_refused():
     with pytest.raises(cs.InvalidInputError, match="count applies to straight chains"):
         cs.branches(z_chain(), 0.5, 2)
@@ -305,3 +316,78 @@ def test_ctrl_c_stops_a_long_diagram_and_leaves_the_process_usable():
     assert out["latency"] < 2.0, out
     assert out["after"] == pytest.approx([0.9240275912959031, 2.305657727692, 3.520314681], rel=1e-9)
     assert "PanicException" not in p.stderr
+
+
+# ------------------------------------------------------------------------------------------
+# the NumPy reference twin
+# ------------------------------------------------------------------------------------------
+def assert_same_diagram(c: cs.Chain, d: cs.BifurcationDiagram, r: cs.BifurcationDiagram, dxs) -> None:
+    """The same branches (labels, ends), the same special points (kind; dx and load to 1e-8),
+    and at each of ``dxs`` the same equilibria with the same stability index."""
+    assert sorted(b.label for b in d.branches) == sorted(b.label for b in r.branches)
+    assert sorted(b.end for b in d.branches) == sorted(b.end for b in r.branches)
+    key = lambda p: (p.kind, round(p.dx, 6), round(p.load, 6))  # noqa: E731
+    pd, pr = sorted(d.points, key=key), sorted(r.points, key=key)
+    assert [p.kind for p in pd] == [p.kind for p in pr]
+    for a, b in zip(pd, pr):
+        assert a.dx == pytest.approx(b.dx, abs=1e-8)
+        assert a.load == pytest.approx(b.load, abs=1e-8 * max(1.0, abs(a.load)))
+        assert len(a.branches) == len(b.branches)
+    for dx in dxs:
+        xa, xb = crossings(c, d, dx), crossings(c, r, dx)
+        assert len(xa) == len(xb), f"dx={dx}"
+        for q, F, idx in xa:
+            m = [j for q2, F2, j in xb if _same(c, q, F, q2, F2)]
+            assert m == [idx], f"dx={dx}: state {q} index {idx}, the reference's {m}"
+
+
+def test_reference_twin_on_the_papers_chains(four, zdiag):
+    r4 = cs.reference.branches(cs.Chain.uniform(4), 1.5)
+    assert_same_diagram(cs.Chain.uniform(4), four, r4, [0.3, 1.2])
+    # the reference traces the "-" branches itself (the core mirrors the "+" ones) and takes
+    # the birth stiffness from its own Richardson extrapolation
+    for a, b in zip(four.branches, r4.branches):
+        assert a.stiffness[0] == pytest.approx(b.stiffness[0], rel=1e-8)
+    rz = cs.reference.branches(z_chain(), 0.3)
+    assert_same_diagram(z_chain(), zdiag, rz, [0.02, 0.2])
+
+
+@st.composite
+def small_chains(draw):
+    n = draw(st.integers(3, 4))
+    L = draw(st.lists(st.floats(0.6, 1.4), min_size=n, max_size=n))
+    k = draw(st.lists(st.floats(0.5, 2.0), min_size=n, max_size=n))
+    if draw(st.booleans()) and draw(st.booleans()):
+        k[0] = 0.0
+    if draw(st.integers(0, 3)) == 0:
+        q0 = [0.0] * n
+    else:  # well bent: an imperfection near round-off is not a well-posed comparison
+        mags = draw(st.lists(st.floats(0.05, 0.4), min_size=n, max_size=n))
+        signs = draw(st.lists(st.sampled_from([-1.0, 1.0]), min_size=n, max_size=n))
+        q0 = [m * s for m, s in zip(mags, signs)]
+    frac = draw(st.floats(0.1, 0.35))
+    return cs.Chain(L, k, q0), frac * sum(L)
+
+
+@settings(max_examples=8)
+@given(small_chains())
+def test_core_and_reference_draw_the_same_diagram(case):
+    c, dx_max = case
+    d = cs.branches(c, dx_max, resolution=60)
+    r = cs.reference.branches(c, dx_max, resolution=60)
+    assert_same_diagram(c, d, r, [0.37 * dx_max, 0.83 * dx_max])
+    for p in d.points:  # located: singular, or stationary in the load
+        H, Z = _hessian_of(c, p)
+        if p.kind == "limit-point":
+            assert abs(cs.reference.tip_stiffness(c, p.angles, p.fx, p.fy)[0, 0]) < 1e-9
+        else:
+            assert np.min(np.abs(np.linalg.eigvalsh(Z.T @ H @ Z))) < 1e-10
+
+
+def _hessian_of(c: cs.Chain, p: cs.SpecialPoint):
+    """The reduced Hessian's pieces at a special point: ``(H, Z)``."""
+    from chainstiff.reference.chain import _as_chain
+    from chainstiff.reference.kinematics import _hessian, _null_basis
+
+    H, J = _hessian(_as_chain(c), p.angles, np.array([p.fx, p.fy]))
+    return H, _null_basis(J, float(np.sum(c.lengths)))

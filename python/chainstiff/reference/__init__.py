@@ -18,7 +18,8 @@ attributes, or a tuple ``(lengths, stiffness)`` / ``(lengths, stiffness, initial
 
 The package's modules mirror the core's: :mod:`.chain` (arguments), :mod:`.kinematics`,
 :mod:`.shape` (signs, half-waves, labels), :mod:`.buckling`, :mod:`.kkt`, :mod:`.equilibrium`
-(the grid and force control), :mod:`.continuation`, :mod:`.events` and :mod:`.curve`.
+(the grid and force control), :mod:`.continuation`, :mod:`.events`, :mod:`.curve` and
+:mod:`.branches` (bifurcation diagrams).
 Errors are the package's own (:class:`chainstiff.ConvergenceError`, an ``ArithmeticError``;
 :class:`chainstiff.InvalidInputError`, a ``ValueError``).
 """
@@ -26,6 +27,7 @@ Errors are the package's own (:class:`chainstiff.ConvergenceError`, an ``Arithme
 from __future__ import annotations
 
 from .._errors import ConvergenceError, InvalidInputError
+from .branches import branches
 from .buckling import buckling_modes, critical_force, critical_forces
 from .curve import force_deflection
 from .equilibrium import equilibria, equilibrium_under_force
@@ -34,6 +36,7 @@ from .kinematics import energy, jacobian, tip, tip_force, tip_stiffness
 __all__ = [
     "ConvergenceError",
     "InvalidInputError",
+    "branches",
     "buckling_modes",
     "critical_force",
     "critical_forces",

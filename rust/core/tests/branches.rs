@@ -336,6 +336,17 @@ fn random_small_chains_agree_with_the_grid() {
             dg.branches.iter().all(|b| b.end != BranchEnd::Stalled),
             "case {case}"
         );
+        for p in &dg.points {
+            if p.kind == SpecialKind::LimitPoint {
+                let ks = kkt::tip_stiffness(&c, &p.angles, p.f.x, p.f.y).unwrap();
+                assert!(ks[(0, 0)].abs() < 1e-9, "case {case}: {p:?}");
+            } else {
+                assert!(
+                    nearest_zero_eig(&c, &p.angles, p.f) < 1e-12,
+                    "case {case}: {p:?}"
+                );
+            }
+        }
         for f in [0.13, 0.41, 0.77] {
             agrees_with_grid(&c, &dg, f * dmax);
         }
@@ -489,4 +500,44 @@ fn load_max_cuts_the_straight_branch_and_the_modes() {
         .branches
         .iter()
         .all(|b| b.fx.iter().all(|f| f.abs() <= 3.0 + 1e-12)));
+}
+
+#[test]
+fn a_fold_is_located_where_m_is_singular_to_working_precision() {
+    // on this chain an iterate of the fold's root finding lands where the bordered matrix is
+    // singular to working precision: the eigenvalue test then shifts (the fold once came out
+    // with a residual eigenvalue of 6e-9)
+    let c = Chain::new(
+        vec![
+            1.3215253132620126,
+            1.306109320926501,
+            0.7077441342287264,
+            1.0998949990775464,
+        ],
+        vec![
+            1.8388284932158183,
+            0.800413069876466,
+            1.1221118256136886,
+            1.5697327813454078,
+        ],
+        Some(vec![
+            0.11089486128639137,
+            0.13513511165826964,
+            -0.11750176419044761,
+            0.12165885898835938,
+        ]),
+    )
+    .unwrap();
+    let mut o = opts(1.0837840499405096);
+    o.resolution = 60;
+    let dg = branches(&c, &o).unwrap();
+    let folds: Vec<_> = dg
+        .points
+        .iter()
+        .filter(|p| p.kind == SpecialKind::Fold)
+        .collect();
+    assert_eq!(folds.len(), 2);
+    for p in folds {
+        assert!(nearest_zero_eig(&c, &p.angles, p.f) < 1e-13, "{p:?}");
+    }
 }

@@ -8,10 +8,11 @@
 //! `phi(u(s))` finds it to `1e-13 h` in a handful of corrector solves (superlinear), so the
 //! point does not depend on where the samples fell.
 //!
-//! Test functions (docs/theory.md): a fold in `d` is `t_d = 0` (the tangent's `d` component),
-//! a limit point is `t_P = 0` (`P = -fx`), a branch point is `mu = 0` (the eigenvalue of the
-//! reduced Hessian nearest zero, [`super::system::System::near_zero`]), and the window's edges
-//! are `d - dx_max`, `dx_min - d`, `|P| - load_max`.
+//! Test functions (docs/theory.md): at a fold in `d` and at a branch point, the eigenvalue
+//! `mu` of the reduced Hessian that crosses zero (its Rayleigh quotient,
+//! [`super::system::System::near_zero`], is accurate to round-off where `M` is nearly singular;
+//! the tangent's `t_d`, from a solve with `M`, is not); at a limit point `t_P` (`P = -fx`); at
+//! the window's edges `d - dx_max`, `dx_min - d`, `|P| - load_max`.
 
 use super::system::{Eval, System, U};
 use crate::error::Result;
@@ -54,10 +55,22 @@ pub(crate) fn root(
         if !(s > a && s < b) {
             s = 0.5 * (a + b);
         }
-        let Some((us, evs)) = at(sys, u0, t0, s)? else {
-            return Ok(best);
-        };
-        let Some(fs) = phi(sys, &us, &evs)? else {
+        // where the corrector or phi fails at s, the bracket's midpoints are tried instead
+        let mut tried = None;
+        for k in 0..4 {
+            let sk = if k == 0 {
+                s
+            } else {
+                a + (b - a) * [0.5, 0.25, 0.75][k - 1]
+            };
+            if let Some((us, evs)) = at(sys, u0, t0, sk)? {
+                if let Some(fs) = phi(sys, &us, &evs)? {
+                    tried = Some((sk, us, evs, fs));
+                    break;
+                }
+            }
+        }
+        let Some((s, us, evs, fs)) = tried else {
             return Ok(best);
         };
         let done = fs == 0.0 || (s - last).abs() <= 1e-14 * h || (b - a) <= 1e-13 * h;

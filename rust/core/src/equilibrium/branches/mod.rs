@@ -7,7 +7,8 @@
 //! ([`trace`]) so that they pass folds in `d` and in the load. Special points are located on the
 //! branch by root finding on a test function ([`locate`]). Branches start ([`starts`]):
 //!
-//! - straight chain: the straight shape at `d = 0` under every load (one branch, `"straight"`,
+//! - straight chain (every initial relative angle after the first within [`STRAIGHT_TOL`] of
+//!   zero): the straight shape at `d = 0` under every load (one branch, `"straight"`,
 //!   its index the number of buckling loads below the load), and at each of the `count` lowest
 //!   buckling loads a pair of branches leaving along `±` the mode;
 //! - bent chain: the unloaded shape, continued both ways; for `n <= 6` every equilibrium the
@@ -244,7 +245,7 @@ fn check(chain: &Chain, opts: &BranchOptions) -> Result<()> {
             ),
         ));
     }
-    let straight = super::straight::is_straight_chain(chain);
+    let straight = treated_straight(chain);
     if straight {
         if opts.dx_min != 0.0 {
             return Err(Error::invalid(
@@ -290,4 +291,16 @@ fn check(chain: &Chain, opts: &BranchOptions) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Initial relative angles after the first below this (radians) make a chain straight here:
+/// the imperfect bifurcation of a chain so nearly straight cannot be resolved in floating
+/// point, and its diagram is the straight chain's to this precision.
+pub const STRAIGHT_TOL: f64 = 1e-10;
+
+/// Straight (`|q0[1..]| <= STRAIGHT_TOL`, a push along `-x` shortening it): its branches
+/// start from the buckling modes.
+pub(crate) fn treated_straight(chain: &Chain) -> bool {
+    let q0 = chain.initial_angles();
+    q0[1..].iter().all(|v| v.abs() <= STRAIGHT_TOL) && q0[0].cos() > 0.0
 }

@@ -77,7 +77,7 @@ fn kmax_scale(chain: &Chain) -> f64 {
 impl<'a> Builder<'a> {
     pub fn new(chain: &'a Chain, opts: &BranchOptions) -> Result<Builder<'a>> {
         let n = chain.n();
-        let straight = straight::is_straight_chain(chain);
+        let straight = super::treated_straight(chain);
         let count = if straight {
             opts.count.unwrap_or((n - 1).min(5))
         } else {
@@ -407,10 +407,11 @@ impl<'a> Builder<'a> {
     }
 
     /// The stiffness at the first point of a branch born at a bifurcation point: the limit of
-    /// the tangent stiffness, extrapolated (quadratic in arclength) from the next three
-    /// points; `±inf` where it diverges (an oblique push on a straight chain).
+    /// the tangent stiffness, extrapolated (cubic in the deflection: the load is analytic in
+    /// `dx - dx*` along a branch born at a pitchfork or a transcritical point) from the next
+    /// four points; `±inf` where it diverges (an oblique push on a straight chain, whose load
+    /// moves like `sqrt(dx)`).
     fn born_stiffness(&mut self, id: usize, diverges: bool) {
-        let w = &self.sys.metric;
         let pts = &self.raws[id].pts;
         let k = if diverges {
             match pts.get(1) {
@@ -425,16 +426,21 @@ impl<'a> Builder<'a> {
                 None => f64::NAN,
             }
         } else {
+            let d0 = pts[0].u.d;
             let xs: Vec<(f64, f64)> = pts
                 .iter()
                 .skip(1)
-                .take(3)
-                .map(|p| (w.dist(&p.u, &pts[0].u), p.stiffness))
+                .take(4)
+                .map(|p| (p.u.d - d0, p.stiffness))
                 .collect();
-            if xs.iter().any(|(_, k)| !k.is_finite()) || xs.is_empty() {
+            let distinct = xs
+                .iter()
+                .enumerate()
+                .all(|(i, a)| a.0 != 0.0 && xs[..i].iter().all(|b| b.0 != a.0));
+            if xs.len() < 4 || !distinct || xs.iter().any(|(_, k)| !k.is_finite()) {
                 f64::NAN
             } else {
-                // Lagrange interpolation at s = 0
+                // Lagrange interpolation at dx*
                 let mut v = 0.0;
                 for (i, &(si, ki)) in xs.iter().enumerate() {
                     let mut l = 1.0;

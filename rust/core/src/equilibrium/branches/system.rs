@@ -15,9 +15,10 @@
 //! elimination of the extra column `e_x`): `M v_1 = -G` (the Newton direction at fixed `d`) and
 //! `M v_2 = [0; -e_x]` (the response to a unit `d`).
 //!
-//! Metric. Arclength is measured in `|du|_W^2 = sum_j (L_j / sum L) dtheta_j^2 + |dF|^2 / P^2 + dd^2 / D^2`
-//! (`P` a load scale, `D` the width of the deflection window), so that a branch crossing the
-//! window has a length of order one whatever `n` and the units.
+//! Metric. Arclength is measured in
+//! `|du|_W^2 = sum_j (L_j / sum L) (dtheta_j / pi)^2 + |dF|^2 / P^2 + dd^2 / D^2` (angles in
+//! half-turns, `P` a load scale, `D` the width of the deflection window), so that a branch
+//! crossing the window has a length of order one whatever `n` and the units.
 // The kernels index several arrays of the same length in one loop, as the equations do.
 #![allow(clippy::needless_range_loop)]
 
@@ -108,7 +109,7 @@ impl U {
 /// The arclength metric `W` (see the module docs).
 #[derive(Debug, Clone)]
 pub(crate) struct Metric {
-    /// `L_j / sum L`.
+    /// `L_j / (pi^2 sum L)`.
     w: Vec<f64>,
     /// `1 / P^2`.
     wf: f64,
@@ -120,8 +121,9 @@ impl Metric {
     pub fn new(chain: &Chain, load_scale: f64, width: f64) -> Result<Metric> {
         let sum_l = chain.total_length();
         let mut w = buf(chain.n())?;
+        let half_turn2 = std::f64::consts::PI * std::f64::consts::PI;
         for (wj, l) in w.iter_mut().zip(chain.lengths()) {
-            *wj = l / sum_l;
+            *wj = l / (sum_l * half_turn2);
         }
         Ok(Metric {
             w,
@@ -154,6 +156,26 @@ impl Metric {
         let df = a.f - b.f;
         let dd = a.d - b.d;
         (s + self.wf * df.dot(&df) + self.wd * dd * dd).sqrt()
+    }
+
+    /// A lower bound of [`Metric::seg_dist`] from the `(F, d)` components alone (O(1)).
+    pub fn seg_dist_fd(&self, p: &U, a: &U, b: &U) -> f64 {
+        let (mut pp, mut pb, mut bb) = (0.0, 0.0, 0.0);
+        for (w, pa, ba) in [
+            (self.wf, p.f.x - a.f.x, b.f.x - a.f.x),
+            (self.wf, p.f.y - a.f.y, b.f.y - a.f.y),
+            (self.wd, p.d - a.d, b.d - a.d),
+        ] {
+            pp += w * pa * pa;
+            pb += w * pa * ba;
+            bb += w * ba * ba;
+        }
+        let t = if bb > 0.0 {
+            (pb / bb).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (pp - 2.0 * t * pb + t * t * bb).max(0.0).sqrt()
     }
 
     /// Distance from `p` to the segment `[a, b]`.
@@ -356,17 +378,24 @@ impl<'a> System<'a> {
     /// does not converge in `maxit` steps. Returns the point, its evaluation and the steps.
     pub fn correct(&self, pred: &U, t: &U, maxit: usize) -> Result<Option<(U, Eval, usize)>> {
         let mut u = pred.clone();
+        let mut last: Option<Bordered> = None;
         for it in 0..=maxit {
             crate::cancel::check()?;
             let ev = self.eval(&u)?;
             if ev.converged {
-                return Ok(Some((u, ev, it)));
+                return Ok(Some(self.polish(
+                    u,
+                    ev,
+                    it,
+                    last.as_ref(),
+                    Some((t, pred)),
+                )?));
             }
             if it == maxit || !u.is_finite() {
                 return Ok(None);
             }
-            let m = self.factor(&u, &ev)?;
-            let Some(Pair { v1, v2 }) = self.pair(&m, &ev)? else {
+            let m = last.insert(self.factor(&u, &ev)?);
+            let Some(Pair { v1, v2 }) = self.pair(m, &ev)? else {
                 return Ok(None);
             };
             let w = &self.metric;
@@ -387,20 +416,76 @@ impl<'a> System<'a> {
         Ok(None)
     }
 
+    /// One more Newton step from a converged point, down to round-off: the tangent stiffness
+    /// and the test functions amplify what is left of `G` by the condition of `M`, which is
+    /// large near folds and bifurcation points. With a hyperplane `(t, pred)` the step keeps
+    /// `<t, u - pred>_W = 0` (regular at folds, where the step at fixed `d` is not: it would
+    /// slide along the branch by the square root of the residual); without one (at fixed `d`)
+    /// it is kept only when tiny. It uses the factorization of the last Newton step when there
+    /// is one (a chord step: it reduces `G` by the size of that step). Kept only if the point
+    /// stays converged.
+    fn polish(
+        &self,
+        u: U,
+        ev: Eval,
+        it: usize,
+        last: Option<&Bordered>,
+        plane: Option<(&U, &U)>,
+    ) -> Result<(U, Eval, usize)> {
+        let fresh;
+        let m = match last {
+            Some(m) => m,
+            None => {
+                fresh = self.factor(&u, &ev)?;
+                &fresh
+            }
+        };
+        let Some(Pair { v1, v2 }) = self.pair(m, &ev)? else {
+            return Ok((u, ev, it));
+        };
+        let mut du = v1;
+        match plane {
+            Some((t, pred)) => {
+                let w = &self.metric;
+                let den = w.dot(t, &v2);
+                if !(den.abs() > 0.0 && den.is_finite()) {
+                    return Ok((u, ev, it));
+                }
+                let dd = (-w.dot(t, &u.sub(pred)?) - w.dot(t, &du)) / den;
+                du.add_scaled(dd, &v2);
+            }
+            None => {
+                let scale = 1.0 + u.f.norm();
+                if du.max_th() > 1e-8 || du.f.norm() > 1e-8 * scale {
+                    return Ok((u, ev, it));
+                }
+            }
+        }
+        let mut v = u.clone();
+        v.add_scaled(1.0, &du);
+        let evv = self.eval(&v)?;
+        if evv.converged && v.is_finite() {
+            return Ok((v, evv, it));
+        }
+        Ok((u, ev, it))
+    }
+
     /// Newton at fixed `d` (natural parameter) from `u`; `None` when it does not converge.
     pub fn correct_at_d(&self, u: &U, maxit: usize) -> Result<Option<(U, Eval)>> {
         let mut u = u.clone();
+        let mut last: Option<Bordered> = None;
         for it in 0..=maxit {
             crate::cancel::check()?;
             let ev = self.eval(&u)?;
             if ev.converged {
+                let (u, ev, _) = self.polish(u, ev, it, last.as_ref(), None)?;
                 return Ok(Some((u, ev)));
             }
             if it == maxit || !u.is_finite() {
                 return Ok(None);
             }
-            let m = self.factor(&u, &ev)?;
-            let Some(Pair { mut v1, .. }) = self.pair(&m, &ev)? else {
+            let m = last.insert(self.factor(&u, &ev)?);
+            let Some(Pair { mut v1, .. }) = self.pair(m, &ev)? else {
                 return Ok(None);
             };
             let big = v1.max_th();
@@ -454,7 +539,14 @@ impl<'a> System<'a> {
         if n == 2 {
             return Ok(None);
         }
-        let m = self.factor(u, ev)?;
+        let scale = tscale(self.chain, u.f) + 1e-300;
+        // shift 0; where M is singular to working precision (at the root itself), a shift of
+        // 1e-9 of the torque scale (the Rayleigh quotient does not depend on the shift)
+        let mut m = self.factor(u, ev)?;
+        let z = buf(n)?;
+        if m.solve(&z, Vector2::new(1.0, 0.0))?.is_none() {
+            m = Bordered::new(self.chain, &ev.lk, u.f, 1e-9 * scale)?;
+        }
         let mut v = match start {
             Some(s) => s.to_vec(),
             None => {
@@ -465,7 +557,6 @@ impl<'a> System<'a> {
                 v
             }
         };
-        let scale = tscale(self.chain, u.f) + 1e-300;
         let mut mu = f64::NAN;
         let mut nu_s = Vector2::zeros();
         for _ in 0..12 {

@@ -10,8 +10,9 @@
 //! Special points between `u_0` and `u_1` (docs/theory.md): the index changes and `t_d` flips
 //! sign: a *fold*; the index changes and `t_d` keeps its sign: a *bifurcation* (the extended
 //! Jacobian `[[G_u], [t^T]]` changes the sign of its determinant there, `det M` alone at folds
-//! too); `t_P` flips sign with `t_d`'s sign kept: a *limit point* (the load is extremal, the
-//! tangent stiffness `t_P / t_d` passes zero). Each is located by [`super::locate::root`].
+//! too); both are located as the root of the crossing eigenvalue of the reduced Hessian. `t_P`
+//! flips sign: a *limit point* (the load is extremal, the tangent stiffness `t_P / t_d` passes
+//! zero), located as the root of `t_P`. Each by [`super::locate::root`].
 //!
 //! End: leaving the window (`d` beyond `[dx_min, dx_max]`, `|P|` beyond `load_max`: the last
 //! point is located on the edge), closing on the start point (an isola or a loop), reaching a
@@ -288,9 +289,13 @@ pub(crate) fn trace(
         }
         if joined.is_none() {
             // a known bifurcation point passed between the samples (not seen by the index)
+            let tol = 0.02 * w.dist(&u0, &u1) + 1e-9;
             for &(id, p) in known {
                 let own = Some(id) == birth;
-                if (own && !away) || w.seg_dist(p, &u0, &u1) > 0.02 * w.dist(&u0, &u1) + 1e-9 {
+                if (own && !away)
+                    || w.seg_dist_fd(p, &u0, &u1) > tol
+                    || w.seg_dist(p, &u0, &u1) > tol
+                {
                     continue;
                 }
                 joined = Some((id, p.clone()));
@@ -310,7 +315,8 @@ pub(crate) fn trace(
                 joins: Some(id),
             });
         }
-        if away && w.seg_dist(&first, &u0, &u1) <= 0.02 * w.dist(&u0, &u1) + 1e-9 {
+        let tol = 0.02 * w.dist(&u0, &u1) + 1e-9;
+        if away && w.seg_dist_fd(&first, &u0, &u1) <= tol && w.seg_dist(&first, &u0, &u1) <= tol {
             pts.push(Rec {
                 u: first.clone(),
                 index: pts[0].index,
@@ -359,7 +365,18 @@ fn step_events(
     let mut out = Vec::new();
     let fold = sign_flip(t0.d, t1.d);
     let limit = sign_flip(t0.load(), t1.load());
-    if fold {
+    if idx0 != idx1 {
+        // the eigenvalue that crosses zero: its Rayleigh quotient is accurate to round-off
+        // where M is nearly singular (t_d, from a solve with M, is not)
+        let kind = if fold {
+            SpecialKind::Fold
+        } else {
+            SpecialKind::Bifurcation
+        };
+        if let Some(ev) = locate_singular(sys, u0, t0, idx0, (u1, ev1), h, kind, warm)? {
+            out.push(ev);
+        }
+    } else if fold {
         let mut phi = |s: &System<'_>, u: &U, e: &Eval| -> Result<Option<f64>> {
             let m = s.factor(u, e)?;
             Ok(s.tangent(&m, Some(t0))?.map(|t| t.d))
@@ -371,10 +388,6 @@ fn step_events(
                 u,
                 null: None,
             });
-        }
-    } else if idx0 != idx1 {
-        if let Some(ev) = locate_branch_point(sys, u0, t0, idx0, (u1, ev1), h, warm)? {
-            out.push(ev);
         }
     }
     if limit {
@@ -397,16 +410,18 @@ fn step_events(
     Ok(out)
 }
 
-/// The branch point where the index changes on the step: the root of the eigenvalue nearest
-/// zero; where that eigenvalue does not change sign over the step (another one is nearer
-/// zero at an end), the step is first narrowed by bisection on the index.
-fn locate_branch_point(
+/// The fold or bifurcation point where the index changes on the step: the root of the
+/// eigenvalue nearest zero; where that eigenvalue does not change sign over the step (another
+/// one is nearer zero at an end), the step is first narrowed by bisection on the index.
+#[allow(clippy::too_many_arguments)]
+fn locate_singular(
     sys: &System<'_>,
     u0: &U,
     t0: &U,
     idx0: usize,
     (u1, ev1): (&U, &Eval),
     h: f64,
+    kind: SpecialKind,
     warm: &mut Option<Vec<f64>>,
 ) -> Result<Option<Event>> {
     let ev0 = sys.eval(u0)?;
@@ -463,11 +478,10 @@ fn locate_branch_point(
     let Some((s, u, e)) = locate::root(sys, u0, t0, (a, b), (fa, fb), h, &mut phi)? else {
         return Ok(None);
     };
-    let null = sys.near_zero(&u, &e, warm.as_deref())?.map(|(_, v)| v);
-    Ok(Some(Event {
-        s,
-        kind: SpecialKind::Bifurcation,
-        u,
-        null,
-    }))
+    let null = if kind == SpecialKind::Bifurcation {
+        sys.near_zero(&u, &e, warm.as_deref())?.map(|(_, v)| v)
+    } else {
+        None
+    };
+    Ok(Some(Event { s, kind, u, null }))
 }
