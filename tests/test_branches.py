@@ -391,3 +391,75 @@ def _hessian_of(c: cs.Chain, p: cs.SpecialPoint):
 
     H, J = _hessian(_as_chain(c), p.angles, np.array([p.fx, p.fy]))
     return H, _null_basis(J, float(np.sum(c.lengths)))
+
+
+# ------------------------------------------------------------------------------------------
+# plot and command line
+# ------------------------------------------------------------------------------------------
+def test_plot_draws_stable_solid_unstable_dashed_and_the_points(zdiag):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from chainstiff import plot as csp
+
+    fig, ax = csp.diagram(zdiag)
+    lines = ax.get_lines()
+    solid = [ln for ln in lines if ln.get_gid() == csp.GID_BRANCH_STABLE]
+    dashed = [ln for ln in lines if ln.get_gid() == csp.GID_BRANCH_UNSTABLE]
+    marks = [ln for ln in lines if ln.get_gid() == csp.GID_SPECIAL]
+    assert solid and dashed and all(ln.get_linestyle() == "--" for ln in dashed)
+    assert all(ln.get_linestyle() == "-" for ln in solid)
+    (bp,) = marks
+    assert bp.get_marker() == "o"
+    assert tuple(bp.get_xydata()[0]) == pytest.approx((zdiag.points[0].dx, zdiag.points[0].load))
+    # the stable parts are exactly the runs of stable points
+    sym = zdiag.branches[0]
+    k = int(np.flatnonzero(~sym.stable)[0])
+    assert any(np.array_equal(ln.get_xdata(), sym.dx[:k]) for ln in solid)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[:2] == ["Z", "U"] and "bifurcation" in labels
+    with pytest.raises(ValueError, match="y must be one of"):
+        csp.diagram(zdiag, y="q1")
+    fig2, ax2 = csp.diagram(zdiag, y="fy", show_points=False, legend=False)
+    assert ax2.get_legend() is None
+    plt.close("all")
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "chainstiff", "branches", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_cli_writes_csv_and_json(tmp_path):
+    import csv
+    import json
+
+    p = _cli("--lengths", "1,1,1,1", "--stiffness", "1", "--dx-max", "0.5", "--resolution", "40")
+    assert p.returncode == 0, p.stderr
+    rows = list(csv.DictReader(p.stdout.splitlines()))
+    assert list(rows[0])[:11] == ["branch", "point", "dx", "fx", "fy", "axial_load", "energy", "stiffness",
+                                  "index", "stable", "label"]
+    assert {int(r["branch"]) for r in rows} == set(range(7))
+    assert p.stderr.count("special point: SpecialPoint('bifurcation'") == 3
+    out = tmp_path / "d.json"
+    p = _cli("--lengths", "1,1,1", "--stiffness", "0,1,1", "--initial-angles=-0.1043,0.3142,-0.3142",
+             "--dx-max", "0.2", "--resolution", "40", "--json", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    d = json.loads(out.read_text())
+    assert [b["label"] for b in d["branches"]][0] == "Z-"
+    (bp,) = [q for q in d["points"] if q["kind"] == "bifurcation"]
+    assert bp["dx"] == pytest.approx(0.0407, abs=1e-3) and bp["branches"] == [0, 1, 2]
+    assert d["branches"][0]["points"][0]["stiffness"] is not None
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    p = _cli("--lengths", "1,1,1", "--stiffness", "0,1,1", "--dx-max", "0.3", "--count", "5")
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [
+        "chainstiff branches: error: count must be between 1 and n - 1 = 2 (the number of buckling modes), got 5"]
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "d.png"
+    p = _cli("--lengths", "1,1,1,1", "--stiffness", "1", "--dx-max", "0.5", "--resolution", "20", "--plot", str(png))
+    assert p.returncode == 0 and png.read_bytes()[:4] == b"\x89PNG"

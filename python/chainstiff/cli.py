@@ -1,4 +1,5 @@
-"""The ``chainstiff`` command line: ``critical``, ``modes``, ``curve``, ``sweep``, ``optimize`` and ``demo``.
+"""The ``chainstiff`` command line: ``critical``, ``modes``, ``curve``, ``branches``, ``sweep``, ``optimize`` and
+``demo``.
 
 Every command prints a human-readable table by default and machine-readable output with
 ``--json``; errors are one line on stderr and a non-zero exit status.
@@ -309,6 +310,64 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def _branch_rows(br: Any) -> List[Dict[str, Any]]:
+    rows = []
+    for i in range(len(br)):
+        row: Dict[str, Any] = {
+            "point": i, "dx": br.dx[i], "fx": br.fx[i], "fy": br.fy[i], "axial_load": br.axial_load[i],
+            "energy": br.energy[i], "stiffness": br.stiffness[i], "index": int(br.index[i]),
+            "stable": bool(br.stable[i]), "label": br.labels[i],
+        }
+        for j, q in enumerate(br.angles[i]):
+            row[f"q{j + 1}"] = q
+        rows.append(row)
+    return rows
+
+
+def _special_dict(p: Any) -> Dict[str, Any]:
+    return {"kind": p.kind, "dx": p.dx, "load": p.load, "fx": p.fx, "fy": p.fy, "energy": p.energy,
+            "branches": list(p.branches), "angles": [float(v) for v in p.angles]}
+
+
+def cmd_branches(args: argparse.Namespace) -> int:
+    import chainstiff as cs
+
+    chain = _chain(args)
+    d = cs.branches(chain, args.dx_max, args.count, dx_min=args.dx_min, resolution=args.resolution,
+                    load_max=args.load_max)
+    if args.json or args.format == "json":
+        text = _dumps({
+            "dx_min": d.dx_min, "dx_max": d.dx_max, "load_max": d.load_max,
+            "branches": [{"label": b.label, "end": b.end, "points": _branch_rows(b)} for b in d.branches],
+            "points": [_special_dict(p) for p in d.points],
+        })
+    else:
+        rows = [{"branch": i, **r} for i, b in enumerate(d.branches) for r in _branch_rows(b)]
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(rows[0].keys()), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.12g}" if isinstance(v, float) else v) for k, v in r.items()})
+        text = buf.getvalue().rstrip("\n")
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    else:
+        print(text)
+    for p in d.points:
+        print(f"special point: {p!r}", file=sys.stderr)
+    for i, b in enumerate(d.branches):
+        if b.end in ("max-points", "stalled"):
+            print(f"warning: branch {i} ({b.label}) ends early: {b.end}", file=sys.stderr)
+    if args.plot:
+        from . import plot
+
+        fig, _ = plot.diagram(d)
+        fig.savefig(args.plot, dpi=120)
+        print(f"plot written to {args.plot}", file=sys.stderr)
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run
 
@@ -329,6 +388,12 @@ EPILOG = {
     "a 'nan' is a value, and an error. Every input column is kept in the output, CSV fields\n"
     "are quoted only where needed, and the file is streamed in blocks of 262,144 rows, so\n"
     "memory does not grow with its length. Exit status 1 when any row failed.",
+    "branches": "example:\n  chainstiff branches --lengths 1,1,1,1 --stiffness 1 --dx-max 0.5 --plot fig16.png\n"
+    "  chainstiff branches --lengths 1,1,1 --stiffness 0,1,1 --initial-angles=-0.1043,0.3142,-0.3142 "
+    "--dx-max 0.3 --json\n\n"
+    "CSV: one row per point of every branch (branch, point, dx, fx, fy, axial_load, energy,\n"
+    "stiffness, index, stable, label, q1..qn); the special points (bifurcation, fold,\n"
+    "limit-point) go to stderr. JSON: the branches with their points, and the special points.",
     "demo": "example:\n  chainstiff demo --out ./chainstiff-demo",
     "optimize": "example:\n  chainstiff optimize --lengths 1,1,1,1,1,1,1,1,1,1 --target 1\n"
     "  chainstiff optimize --lengths 1,2,1 --target 2 --weights 1,1,2 --upper 10 --json",
@@ -372,6 +437,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=None, help="write the table to this file instead of stdout")
     s.add_argument("--plot", default=None, help="also draw the curve into this PNG file")
     s.set_defaults(func=cmd_curve)
+
+    s = sub.add_parser("branches", help="bifurcation diagram: every branch and its special points (CSV or JSON)",
+                       epilog=EPILOG["branches"], formatter_class=fmt)
+    _add_chain_args(s, initial=True)
+    s.add_argument("--dx-max", type=float, required=True, help="largest deflection of the window")
+    s.add_argument("--dx-min", type=float, default=0.0, help="smallest deflection (default 0)")
+    s.add_argument("--count", type=int, default=None,
+                   help="straight chains: buckling modes whose branch pairs are traced (default min(n-1, 5))")
+    s.add_argument("--resolution", type=int, default=200,
+                   help="about this many points along a branch crossing the window (default 200)")
+    s.add_argument("--load-max", type=float, default=None,
+                   help="branches end at this |axial load| (default 10 load scales)")
+    s.add_argument("--format", default="csv", choices=["csv", "json"],
+                   help="table format (json: strict JSON, as --json)")
+    s.add_argument("--out", default=None, help="write the table to this file instead of stdout")
+    s.add_argument("--plot", default=None, help="also draw the diagram into this PNG file")
+    s.set_defaults(func=cmd_branches)
 
     s = sub.add_parser("sweep", help="critical force and first mode of many designs from a CSV",
                        epilog=EPILOG["sweep"], formatter_class=fmt)

@@ -2,7 +2,8 @@
 
 Prints each computed number beside the value the paper reports (Tables 2 and 3, the closed
 forms of sections 2 and 4.1) and the events found on the curves of Figs. 2-3, 5, 7-8, 11-14
-and 16, and writes each figure as a PNG into an output folder.
+and 16, draws the full bifurcation diagrams (every branch, stable and unstable, with its
+special points) of Figs. 5 and 16, and writes each figure as a PNG into an output folder.
 """
 
 from __future__ import annotations
@@ -117,6 +118,33 @@ def _fx_fy(plot: Any, c: Any, title: str) -> Any:
     plot.curve(c, ax=a1, label="axial load -fx")
     plot.curve(c, ax=a2, y="fy", label="fy")
     fig.suptitle(title)
+    return fig
+
+
+def _branch_summary(d: Any) -> str:
+    return "; ".join(
+        f"{b.label} {'stable' if b.stable.all() else 'unstable' if not b.stable.any() else 'stable/unstable'}"
+        for b in d.branches)
+
+
+def _diagrams(plot: Any, diagrams: List[Tuple[Any, str]], title: str) -> Any:
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(diagrams), figsize=(5.2 * len(diagrams), 4.2), layout="constrained",
+                             sharey=True)
+    for ax, (d, name) in zip(np.atleast_1d(axes), diagrams):
+        plot.diagram(d, ax=ax)
+        ax.set_title(name, fontsize=10)
+    fig.suptitle(title)
+    return fig
+
+
+def _diagram16(plot: Any, d: Any, eqs: Any) -> Any:
+    """Fig. 16's diagram with the six equilibria of the grid at dx = 0.5 on its branches."""
+    fig, ax = plot.diagram(d)
+    ax.plot([e.dx for e in eqs], [e.axial_load for e in eqs], "kx", markersize=8, label="_nolegend_")
+    ax.set_title("straight four-link chain (Fig. 16): every branch; x: the grid's equilibria at dx = 0.5",
+                 fontsize=9)
     return fig
 
 
@@ -253,6 +281,37 @@ def run(out: str = "chainstiff-demo", plots: bool = True) -> int:
     print(f"    stable U equilibria: {n_stable_u} (paper: 2)")
     mismatches += n_stable_u != 2
     figs.save("fig16-energy-straight.png", lambda p: p.energy_map(chain4, 0.5, equilibria=eq16)[0])
+
+    # --- Bifurcation diagrams of Figs. 5 and 16: every branch and its special points ----------
+    print("\nFig. 5 - bifurcation diagram, three-link chain (k = [0, 1, 1]): straight and quasi-straight")
+    d5 = cs.branches(ch3, 1.2)
+    for p in d5.points:
+        print(f"    {p.kind} at dx={p.dx:.4f}, load {p.load:.6f}, branches {list(p.branches)}")
+    bps5 = [p.load for p in d5.points if p.kind == "bifurcation"]
+    check("  U pair born at k/L (closed form)", bps5[0] if bps5 else float("nan"), 1.0)
+    check("  Z pair born at 3k/L (closed form)", bps5[1] if len(bps5) > 1 else float("nan"), 3.0)
+    print("    " + _branch_summary(d5))
+    d5q = cs.branches(cs.Chain([1.0] * 3, [0, 1, 1], three_link_initial(0.02, 0.02)), 1.2)
+    print(f"    quasi-straight (eps, eps): {len(d5q.branches)} branches, "
+          f"{sum(p.kind == 'bifurcation' for p in d5q.points)} bifurcation points (the imperfection unfolds "
+          f"them); {_branch_summary(d5q)}")
+    mismatches += any(p.kind == "bifurcation" for p in d5q.points)
+    figs.save("fig05-diagram.png", lambda p: _diagrams(p, [(d5, "straight"), (d5q, "quasi-straight (0.02, 0.02)")],
+                                                         "three-link chain (Fig. 5): every branch"))
+
+    print("\nFig. 16 - bifurcation diagram, straight four-link chain up to dx = 0.5")
+    d16 = cs.branches(chain4, 0.5)
+    for p, (_signs, label, _stab, mu, load) in zip(d16.points, TABLE3):
+        check(f"  {label} pair born at (Table 3 load)", p.load, load if label != "Z" else mu)
+    at_end = sorted(float(b.axial_load[-1]) for b in d16.branches[1:] if b.dx[-1] == 0.5)
+    grid = sorted(e.axial_load for e in eq16)
+    err = max((abs(a - b) for a, b in zip(at_end, grid)), default=float("nan"))
+    ok = len(at_end) == len(grid) == 6 and err < 1e-8
+    mismatches += not ok
+    print(f"    the six branches at dx = 0.5 carry the six equilibria of the grid (max load difference "
+          f"{err:.1e})   {'ok' if ok else 'DIFFERS'}")
+    print("    " + _branch_summary(d16))
+    figs.save("fig16-diagram.png", lambda p: _diagram16(p, d16, eq16))
 
     dt = time.perf_counter() - t0
     print()

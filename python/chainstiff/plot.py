@@ -46,6 +46,7 @@ __all__ = [
     "energy_map",
     "reduced_energy",
     "node_positions",
+    "diagram",
 ]
 
 # gid tags on the artists we create, so callers (and tests) can find them again.
@@ -752,3 +753,104 @@ def optimal_design(design: Any, ax: Any = None) -> Tuple[Any, Any]:
     _legend(a1)
     fig.tight_layout()
     return fig, axes
+
+
+# --------------------------------------------------------------------------------------------
+# bifurcation diagram
+# --------------------------------------------------------------------------------------------
+GID_BRANCH_STABLE = "chainstiff:branch-stable"
+GID_BRANCH_UNSTABLE = "chainstiff:branch-unstable"
+GID_SPECIAL = "chainstiff:special-point"
+_SPECIAL_MARKERS = {"bifurcation": "o", "fold": "s", "limit-point": "D"}
+_DIAGRAM_Y = ("axial_load", "fy", "energy")
+
+
+def diagram(
+    d: Any,
+    ax: Any = None,
+    y: str = "axial_load",
+    show_points: bool = True,
+    legend: bool = True,
+) -> Tuple[Figure, Axes]:
+    """Draw a bifurcation diagram: every branch, stable parts solid, unstable parts dashed,
+    special points marked, as continuation tools draw them.
+
+    Parameters
+    ----------
+    d : BifurcationDiagram
+        From :func:`chainstiff.branches` (or the reference twin).
+    ax : matplotlib Axes, optional
+        Axes to draw into; a new figure is made when omitted.
+    y : {"axial_load", "fy", "energy"}
+        Quantity on the vertical axis; the horizontal axis is ``dx``.
+    show_points : bool
+        Mark the special points: bifurcation ``o``, fold ``s``, limit point ``D``.
+    legend : bool
+        One legend entry per shape (``U``, ``Z``, ``ZU``, ``straight``: a shape's ``+`` and
+        ``-`` branches share a colour, their curves coincide in ``(dx, axial load)``), for the
+        line styles and for the kinds of points.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    ax : matplotlib.axes.Axes
+
+    Notes
+    -----
+    A segment between two points is drawn solid when both are stable (index 0). The straight
+    branch of a straight chain is the vertical line at ``dx = 0``.
+    """
+    if y not in _DIAGRAM_Y:
+        raise ValueError(f"y must be one of {list(_DIAGRAM_Y)}, got {y!r}")
+    fig, ax, created = _new_axes(ax, (6.8, 4.6))
+    from matplotlib.lines import Line2D
+
+    colours: dict = {}
+
+    def colour(label: str) -> str:
+        shape = label.rstrip("+-") or label
+        if shape not in colours:
+            colours[shape] = "black" if shape == "straight" else f"C{len([c for c in colours if c != 'straight'])}"
+        return colours[shape]
+
+    for b in d.branches:
+        x = np.asarray(b.dx, dtype=float)
+        v = np.asarray(getattr(b, y), dtype=float)
+        m = x.shape[0]
+        if m == 0:
+            continue
+        c = colour(b.label)
+        seg_stable = np.asarray(b.stable[:-1], dtype=bool) & np.asarray(b.stable[1:], dtype=bool)
+        if m == 1:
+            ax.plot(x, v, ".", color=c, gid=GID_BRANCH_STABLE if b.stable[0] else GID_BRANCH_UNSTABLE)
+            continue
+        for a, e, st in _runs(seg_stable, 0, m - 1):
+            style = (dict(linestyle="-", linewidth=1.8, gid=GID_BRANCH_STABLE) if st else
+                     dict(linestyle="--", linewidth=1.3, alpha=0.8, gid=GID_BRANCH_UNSTABLE))
+            ax.plot(x[a:e + 1], v[a:e + 1], color=c, label="_nolegend_", **style)
+    if show_points:
+        for p in d.points:
+            if y == "axial_load":
+                yv = float(p.load)
+            elif y == "fy":
+                yv = float(p.fy)
+            else:
+                yv = float(p.energy)
+            ax.plot([p.dx], [yv], linestyle="none", marker=_SPECIAL_MARKERS.get(p.kind, "*"), markersize=7,
+                    markerfacecolor="white", markeredgecolor="black", markeredgewidth=1.1, zorder=5,
+                    gid=GID_SPECIAL, label="_nolegend_")
+    ax.set_xlabel(_X_LABEL)
+    ax.set_ylabel(_Y_LABELS[y])
+    ax.grid(True, alpha=0.3)
+    if y == "fy":
+        ax.axhline(0.0, color="0.6", linewidth=0.6, zorder=0)
+    if legend:
+        handles = [Line2D([], [], color=c, linewidth=1.8, label=_readable_label(s)) for s, c in colours.items()]
+        handles += [Line2D([], [], color="0.3", linestyle="-", linewidth=1.8, label="stable"),
+                    Line2D([], [], color="0.3", linestyle="--", linewidth=1.3, label="unstable")]
+        kinds = sorted({p.kind for p in d.points}, key=list(_SPECIAL_MARKERS).index) if show_points else []
+        handles += [Line2D([], [], linestyle="none", marker=_SPECIAL_MARKERS[k], markerfacecolor="white",
+                           markeredgecolor="black", label=k.replace("-", " ")) for k in kinds]
+        if handles:
+            ax.legend(handles=handles, fontsize="small", framealpha=0.85)
+    return fig, ax

@@ -693,14 +693,14 @@ class _Builder:
             labels = tuple(_equilibrium_label(c, u[:n]) for u in U)
             index = np.array([p.index for p in tr.pts], dtype=np.int64)
             out.append(Branch(
-                dx=U[:, n + 2], fx=U[:, n], fy=U[:, n + 1], axial_load=-U[:, n],
+                dx=U[:, n + 2], fx=U[:, n], fy=U[:, n + 1], axial_load=-U[:, n] + 0.0,
                 energy=np.array([_energy(c, u[:n]) for u in U]), angles=U[:, :n],
                 stiffness=np.array([p.stiffness for p in tr.pts]), index=index, stable=index == 0,
                 label=_main_label(labels), labels=labels, end=tr.end))
         pts = []
         for sp in self.specs:
             u = sp.u
-            pts.append(SpecialPoint(kind=sp.kind, dx=float(u[n + 2]), load=float(-u[n]), fx=float(u[n]),
+            pts.append(SpecialPoint(kind=sp.kind, dx=float(u[n + 2]), load=float(-u[n]) + 0.0, fx=float(u[n]),
                                     fy=float(u[n + 1]), angles=u[:n].copy(), energy=_energy(c, u[:n]),
                                     branches=tuple(sorted(set(sp.branches)))))
         pts.sort(key=lambda p: (p.dx, p.load))

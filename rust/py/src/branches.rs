@@ -67,7 +67,8 @@ fn diagram_object<'py>(py: Python<'py>, d: Diagram, n: usize) -> Result<Bound<'p
     for b in d.branches {
         let m = b.len();
         let stable = b.stable();
-        let axial: Vec<f64> = b.fx.iter().map(|v| -v).collect();
+        // (+ 0.0: no negative zero for an unloaded point)
+        let axial: Vec<f64> = b.fx.iter().map(|v| -v + 0.0).collect();
         let index: Vec<i64> = b.index.iter().map(|&i| i as i64).collect();
         let angles = Array2::from_shape_vec((m, n), b.angles)
             .map_err(|e| invalid(format!("internal: branch angles of the wrong size: {e}")))?
@@ -93,7 +94,7 @@ fn diagram_object<'py>(py: Python<'py>, d: Diagram, n: usize) -> Result<Bound<'p
         let kw = PyDict::new(py);
         kw.set_item("kind", p.kind.as_str())?;
         kw.set_item("dx", p.dx)?;
-        kw.set_item("load", -p.f.x)?;
+        kw.set_item("load", -p.f.x + 0.0)?;
         kw.set_item("fx", p.f.x)?;
         kw.set_item("fy", p.f.y)?;
         kw.set_item("angles", ro(py, p.angles)?)?;
