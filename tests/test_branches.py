@@ -463,3 +463,24 @@ def test_cli_errors_are_one_line(tmp_path):
     png = tmp_path / "d.png"
     p = _cli("--lengths", "1,1,1,1", "--stiffness", "1", "--dx-max", "0.5", "--resolution", "20", "--plot", str(png))
     assert p.returncode == 0 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_diagram_too_large_to_hold_is_a_memory_error():
+    with pytest.raises(MemoryError, match="the branches of the bifurcation diagram for a chain of 1000000 links"):
+        cs.branches(cs.Chain.uniform(10**6, 1e-6, 1e6, passive_base=True), 0.3, 5, resolution=100000)
+
+
+def test_a_long_imperfect_column_gets_both_sides_of_its_bifurcations():
+    """n > 6, bent: the unloaded shape, its chord mirror and the equilibria near the lowest modes
+    start the branches; the other side of the imperfect first bifurcation (a stable U- state at
+    dx = 0.3 that the unloaded shape does not reach) is on the diagram, as in the reference."""
+    n = 12
+    col = cs.Chain(np.full(n, 1 / n), np.r_[0.0, np.full(n - 1, float(n))])
+    w = cs.buckling_modes(col, count=2).modes
+    c = cs.Chain(col.lengths, col.stiffness, 0.02 * w[0].angles + 0.01 * w[1].angles)
+    d = cs.branches(c, 0.3, resolution=40)
+    r = cs.reference.branches(c, 0.3, resolution=40)
+    assert_same_diagram(c, d, r, [0.1, 0.25])
+    at_end = [(b.labels[-1], bool(b.stable[-1])) for b in d.branches if b.dx[-1] == 0.3]
+    assert ("U+", True) in at_end and ("U-", True) in at_end
+    assert d.branches[0].labels[0] == "U+" and d.branches[0].stable.all()

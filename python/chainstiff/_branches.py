@@ -37,7 +37,9 @@ def branches(chain: object, dx_max: float, count: Optional[int] = None, *, dx_mi
     - a bent chain: the unloaded shape, followed both ways; for ``n <= 6`` every equilibrium the
       grid search (:func:`equilibria`) finds at ``dx_min``, then at four deflections across the
       window every one not on a branch yet; for longer chains the unloaded shape mirrored across
-      its chord (the branch on the other side);
+      its chord (the branch on the other side) and the equilibria near the three lowest buckling
+      modes of the straightened chain, both sides, in the middle of the window (the branches of
+      a nearly straight chain's imperfect bifurcations);
     - at every simple bifurcation point found, the two halves of the branch crossing there.
 
     Parameters

@@ -578,6 +578,7 @@ class _Builder:
             m = self.mirrored(unloaded)
             if m is not None:
                 seeds.append(m)
+            seeds += self.mode_seeds()
         for u in seeds:
             if u[-1] < self.dmin or u[-1] > self.dmax:
                 carried = self.carry(u)
@@ -588,12 +589,53 @@ class _Builder:
                 self.seed(u)
                 self.drain()
 
+    def mode_seeds(self) -> List[np.ndarray]:
+        """Newton at the window's middle from ``q0 +- a w`` for the three lowest modes of the
+        straightened chain (the branches of a nearly straight chain's imperfect bifurcations)."""
+        c, s = self.c, self.sys
+        d = 0.5 * (self.dmin + self.dmax)
+        if d <= 0:
+            return []
+        out = []
+        for mode in buckling_modes(c, "dense", count=min(c.n - 1, 3)).modes:
+            for side in (1.0, -1.0):
+                q, F = _straight_seed(c, mode, side, d)
+                q1, F1, ok = _kkt_newton(c, _target(c, d, 0.0), q, F, maxit=40)
+                if ok and abs(F1[0]) <= self.pmax:
+                    out.append(s.polish(s.point(q1, F1, d)))
+        return out
+
     def mirrored(self, unloaded: np.ndarray) -> Optional[np.ndarray]:
+        """The unloaded shape mirrored across its chord: Newton from it (least-squares force), or
+        where that fails, as the unloaded equilibrium of the chain with the mirror's rest angles
+        ``q_m``, the rest angles moved to ``q0`` in steps (``q_m + tau (q0 - q_m)``, the tip held at
+        ``tip(q0)``, Newton from a secant predictor)."""
         s, c = self.sys, self.c
         phi = math.atan2(s.tip0[1], s.tip0[0])
-        th = 2 * phi - np.cumsum(c.q0)
-        q = np.diff(np.concatenate([[0.0], th]))
-        m = s.correct_at_d(s.point(q, _lsq_force(c, q), 0.0), 60)
+        qm = np.diff(np.concatenate([[0.0], 2 * phi - np.cumsum(c.q0)]))
+        direct = s.correct_at_d(s.point(qm, _lsq_force(c, qm), 0.0), 60)
+        if direct is not None and s.norm(direct - unloaded) > _SAME and abs(direct[c.n]) <= self.pmax:
+            return direct
+        q, F = qm.copy(), np.zeros(2)
+        tau, step, prev = 0.0, 0.05, None
+        while tau < 1.0:
+            nxt = min(tau + step, 1.0)
+            ct = _Chain(c.L, c.k, qm + nxt * (c.q0 - qm))
+            if prev is not None and tau > prev[2]:
+                r = (nxt - tau) / (tau - prev[2])
+                gq, gF = q + r * (q - prev[0]), F + r * (F - prev[1])
+            else:
+                gq, gF = q, F
+            q1, F1, ok = _kkt_newton(ct, s.tip0, gq, gF, maxit=30)
+            if ok and float(np.max(np.abs(np.cumsum(q1 - q)))) <= 0.3:
+                prev = (q, F, tau)
+                q, F, tau = q1, F1, nxt
+                step = min(1.5 * step, 0.1)
+            elif step > 1e-4:
+                step *= 0.5
+            else:
+                return None
+        m = s.correct_at_d(s.point(q, F, 0.0), 30)
         if m is None or s.norm(m - unloaded) <= _SAME or abs(m[c.n]) > self.pmax:
             return None
         return m

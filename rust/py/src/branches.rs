@@ -11,7 +11,7 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyBool, PyComplex, PyDict, PyTuple, PyType};
 
 use crate::chain::ChainArg;
-use crate::convert::opt_int_arg;
+use crate::convert::{check_bytes, opt_int_arg};
 use crate::errors::{invalid, Result};
 use crate::run::{self, Work};
 
@@ -146,6 +146,12 @@ fn branches<'py>(
     }
     let c = chain.get().inner.clone();
     let n = c.n();
+    // a branch of a few `resolution` points of n angles each, twice (core and arrays), per
+    // mode pair of a straight chain (about 2 count + 1 branches); refused up front when that
+    // cannot be held
+    let count = opts.count.unwrap_or((n - 1).min(5)) as u128;
+    let bytes = (2 * count + 1) * 2 * opts.resolution as u128 * (n as u128 + 8) * 16;
+    check_bytes("the branches of the bifurcation diagram", n, bytes)?;
     let d = run::owned(py, Work::Long, None, move || br::branches(&c, &opts))??;
     diagram_object(py, d, n)
 }

@@ -13,7 +13,8 @@
 //!   buckling loads a pair of branches leaving along `±` the mode;
 //! - bent chain: the unloaded shape, continued both ways; for `n <= 6` every equilibrium the
 //!   grid search finds at `dx_min`, and at four deflections across the window every one not on
-//!   a branch yet; for longer chains the shape mirrored across its chord;
+//!   a branch yet; for longer chains the shape mirrored across its chord and the equilibria
+//!   near the three lowest buckling modes (both sides) in the middle of the window;
 //! - at every simple bifurcation point found on a branch, the two halves of the branch that
 //!   crosses it.
 
