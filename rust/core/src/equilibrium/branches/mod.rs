@@ -5,7 +5,8 @@
 //! Under displacement control (`dy = 0`) the equilibria `(q, F)` at the deflections `d` form
 //! curves in `(theta, F, d)` ([`system`]), followed by pseudo-arclength continuation
 //! ([`trace`]) so that they pass folds in `d` and in the load. Special points are located on the
-//! branch by root finding on a test function ([`locate`]). Branches start ([`starts`]):
+//! branch by root finding on a test function ([`locate`]). The diagram is kept in [`builder`];
+//! branches start ([`modes`], [`bent`], [`switch`]):
 //!
 //! - straight chain (every initial relative angle after the first within [`STRAIGHT_TOL`] of
 //!   zero): the straight shape at `d = 0` under every load (one branch, `"straight"`,
@@ -18,14 +19,17 @@
 //! - at every simple bifurcation point found on a branch, the two halves of the branch that
 //!   crosses it.
 
+mod bent;
+mod builder;
 mod locate;
-mod starts;
+mod modes;
+mod switch;
 mod system;
 mod trace;
 
 use nalgebra::Vector2;
 
-use self::starts::Builder;
+use self::builder::Builder;
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 

@@ -134,7 +134,14 @@ pub(crate) fn trace(
     known: &[Known<'_>],
 ) -> Result<Traced> {
     let w = &sys.metric;
-    let first = start[0].u.clone();
+    let Some(first) = start.first().map(|r| r.u.clone()) else {
+        return Ok(Traced {
+            pts: start,
+            found: Vec::new(),
+            end: BranchEnd::Stalled,
+            joins: None,
+        });
+    };
     let mut pts = start;
     let mut found: Vec<Found> = Vec::new();
     let last = pts.len() - 1;
