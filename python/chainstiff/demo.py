@@ -130,7 +130,7 @@ def _branch_summary(d: Any) -> str:
 def _diagrams(plot: Any, diagrams: List[Tuple[Any, str]], title: str) -> Any:
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(diagrams), figsize=(5.2 * len(diagrams), 4.2), layout="constrained",
+    fig, axes = plt.subplots(1, len(diagrams), figsize=(6.2 * len(diagrams), 4.2), layout="constrained",
                              sharey=True)
     for ax, (d, name) in zip(np.atleast_1d(axes), diagrams):
         plot.diagram(d, ax=ax)

@@ -802,7 +802,7 @@ def diagram(
     """
     if y not in _DIAGRAM_Y:
         raise ValueError(f"y must be one of {list(_DIAGRAM_Y)}, got {y!r}")
-    fig, ax, created = _new_axes(ax, (6.8, 4.6))
+    fig, ax, created = _new_axes(ax, (7.4, 4.6))
     from matplotlib.lines import Line2D
 
     colours: dict = {}
@@ -851,6 +851,7 @@ def diagram(
         kinds = sorted({p.kind for p in d.points}, key=list(_SPECIAL_MARKERS).index) if show_points else []
         handles += [Line2D([], [], linestyle="none", marker=_SPECIAL_MARKERS[k], markerfacecolor="white",
                            markeredgecolor="black", label=k.replace("-", " ")) for k in kinds]
-        if handles:
-            ax.legend(handles=handles, fontsize="small", framealpha=0.85)
+        if handles:  # outside the axes: the branches fill the plot
+            ax.legend(handles=handles, fontsize="small", framealpha=0.85, loc="upper left",
+                      bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     return fig, ax
