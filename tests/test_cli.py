@@ -100,3 +100,12 @@ def test_help_has_an_example_for_every_command():
                              capture_output=True, text=True, check=False)
         assert res.returncode == 0
         assert "example:" in res.stdout and f"chainstiff {command}" in res.stdout
+
+
+def test_an_output_file_in_a_missing_folder_is_one_line(tmp_path, capsys):
+    missing = tmp_path / "no" / "such" / "folder"
+    for extra in (["--out", str(missing / "c.csv")], ["--plot", str(missing / "c.png")]):
+        rc = main(["curve", "--lengths", "1,1", "--stiffness", "0,1", "--dx-max", "0.2",
+                   "--points", "5", *extra])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("error:") == 1 and "Traceback" not in err

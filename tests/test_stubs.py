@@ -56,3 +56,16 @@ def test_every_function_takes_a_chain_or_a_pair():
     np.testing.assert_array_equal(cs.critical_force(pair, gradient=True)[1],
                                   cs.critical_force(chain, gradient=True)[1])
     assert cs.force_deflection(pair, [0.0, 0.01]) == cs.force_deflection(chain, [0.0, 0.01])
+
+
+def test_a_wrong_type_is_a_public_picklable_error():
+    import pickle
+
+    try:
+        cs.critical_force(cs.Chain.uniform(3), method=1)  # type: ignore[arg-type]
+    except cs.InvalidTypeError as e:
+        assert isinstance(e, TypeError) and isinstance(e, cs.InvalidInputError)
+        assert type(pickle.loads(pickle.dumps(e))) is cs.InvalidTypeError
+        assert repr(e).startswith("InvalidTypeError(")
+    else:
+        raise AssertionError("method=1 was accepted")

@@ -17,7 +17,7 @@ from ._design import __all__ as _design_all
 from ._diagram import BifurcationDiagram, Branch, SpecialPoint
 from ._equilibrium import *  # noqa: F401,F403
 from ._equilibrium import __all__ as _equilibrium_all
-from ._errors import ConvergenceError, InvalidInputError, UnreachableError
+from ._errors import ConvergenceError, InvalidInputError, InvalidTypeError, UnreachableError
 from ._options import Follow, Method, OnInvalid
 from ._results import BucklingAnalysis, Curve, Curves, Equilibrium, Event, Mode
 
@@ -35,6 +35,7 @@ def __getattr__(name: str):  # lazy: reference and plot load only when asked for
 __all__ = [
     "Chain",
     "InvalidInputError",
+    "InvalidTypeError",
     "UnreachableError",
     "ConvergenceError",
     "Mode",

@@ -7,7 +7,7 @@ compiled extension.
 
 from __future__ import annotations
 
-__all__ = ["InvalidInputError", "UnreachableError", "ConvergenceError"]
+__all__ = ["InvalidInputError", "InvalidTypeError", "UnreachableError", "ConvergenceError"]
 
 
 class InvalidInputError(ValueError):
@@ -32,3 +32,5 @@ class ConvergenceError(ArithmeticError):
 class InvalidTypeError(InvalidInputError, TypeError):
     """An argument of the wrong kind: both an :class:`InvalidInputError` (a ``ValueError``)
     and a ``TypeError``, so either ``except`` catches it (like NumPy's ``AxisError``)."""
+
+    __module__ = "chainstiff"

@@ -500,6 +500,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (CliError, ValueError, ArithmeticError, ImportError, MemoryError) as e:
         print(f"chainstiff {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as e:  # an output file that cannot be written (a missing folder, no rights)
+        if isinstance(e, BrokenPipeError):  # pragma: no cover - e.g. piped into head
+            return 0
+        print(f"chainstiff {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     except BrokenPipeError:  # pragma: no cover - e.g. piped into head
         return 0
 
