@@ -142,8 +142,8 @@ _LONG_CALLS = {
         "dx = np.linspace(0, 2.0, 121)",
         "cs.force_deflection_curves(L, K, q0, dx)",
     ),
-    "force_deflection(n=1000)": (
-        "rng = np.random.default_rng(0); n = 1000\n"
+    "force_deflection(n=10**5)": (
+        "rng = np.random.default_rng(0); n = 10**5\n"
         "c = cs.Chain(np.ones(n), np.ones(n), rng.uniform(-0.01, 0.01, n))",
         "cs.force_deflection(c, np.linspace(0, 0.5 * n, 201))",
     ),

@@ -1,9 +1,13 @@
-//! The O(n) bordered KKT kernels and the O(n) stable curve against the dense kernels
-//! (LU / symmetric eigen on the n x n reduced Hessian) on small chains, where both are exact.
+//! The O(n) bordered KKT kernels against the dense kernels (LU / symmetric eigen on the
+//! n x n reduced Hessian) on small chains, where both are exact; and whole curves (points and
+//! every kind of event) followed on the O(n) kernels against the same followers on the dense
+//! kernels, to 1e-10.
 
 use chainstiff_core::equilibrium::{
-    bordered as bd, curve::force_deflection_dense, follow_long::force_deflection_stable, kkt,
-    reduced, CurveOptions, Follow, Kind,
+    bordered as bd,
+    curve::force_deflection_dense,
+    events::{Event, EventKind},
+    force_deflection, kkt, reduced, CurveOptions, Follow, Kind,
 };
 use chainstiff_core::Chain;
 use nalgebra::Vector2;
@@ -66,89 +70,268 @@ fn dense_sens(
     Some((x.rows(0, n).into_owned(), df))
 }
 
-fn compare_curves(c: &Chain, dxs: &[f64], tol: f64) {
-    let o = CurveOptions::default();
-    let a = force_deflection_dense(c, dxs, Follow::Stable, 0.0, &o).unwrap();
-    let b = force_deflection_stable(c, dxs, 0.0, &o).unwrap();
-    let scale = c.stiffness().iter().fold(0.0f64, |m, &v| m.max(v)) / c.total_length();
-    for (i, (p, s)) in a.points.iter().zip(&b.points).enumerate() {
-        let dq =
-            p.q.iter()
-                .zip(&s.q)
-                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
-        assert!(dq <= tol, "point {i}: angles differ by {dq}");
-        assert!(
-            (p.f - s.f).norm() <= tol * scale,
-            "point {i}: {} vs {}",
-            p.f,
-            s.f
-        );
-        assert_eq!(p.label, s.label, "point {i}");
-        if p.stiffness.is_finite() {
-            let ds = (p.stiffness - s.stiffness).abs();
-            assert!(
-                ds <= 1e-8 * (1.0 + p.stiffness.abs()),
-                "point {i}: stiffness {} vs {} chain {:?} q {:?} f {}",
-                p.stiffness,
-                s.stiffness,
-                c,
-                s.q,
-                s.f
-            );
-        } else {
-            assert_eq!(p.stiffness.is_infinite(), s.stiffness.is_infinite());
+/// Largest differences between a curve on the dense kernels and the same curve on the O(n)
+/// ones (angles in radians, forces relative to `max k / sum L`, stiffnesses relative to
+/// `1 + |k|`, event deflections relative to `sum L`).
+#[derive(Debug, Default, Clone, Copy)]
+struct Gap {
+    q: f64,
+    f: f64,
+    k: f64,
+    event_dx: f64,
+    event_load: f64,
+    event_q: f64,
+    event_k: f64,
+    /// The state before a snap: within `BISECT_TOL sum L` of a fold in dx, where the branch
+    /// depends on the square root of the distance to the fold (and its stiffness diverges).
+    fold_q: f64,
+    fold_load: f64,
+}
+
+impl Gap {
+    fn max(self, o: Gap) -> Gap {
+        Gap {
+            q: self.q.max(o.q),
+            f: self.f.max(o.f),
+            k: self.k.max(o.k),
+            event_dx: self.event_dx.max(o.event_dx),
+            event_load: self.event_load.max(o.event_load),
+            event_q: self.event_q.max(o.event_q),
+            event_k: self.event_k.max(o.event_k),
+            fold_q: self.fold_q.max(o.fold_q),
+            fold_load: self.fold_load.max(o.fold_load),
         }
     }
+    /// Angles, forces, event deflections and loads to `1e-10`; stiffnesses (a derivative,
+    /// one more solve) to `1e-8`; the state before a snap to `sqrt(1e-10)`.
+    fn check(&self) {
+        assert!(self.q <= 1e-10 && self.f <= 1e-10, "{self:?}");
+        assert!(
+            self.event_dx <= 1e-10 && self.event_load <= 1e-10,
+            "{self:?}"
+        );
+        assert!(self.event_q <= 1e-10, "{self:?}");
+        assert!(self.k <= 1e-8 && self.event_k <= 1e-8, "{self:?}");
+        assert!(self.fold_q <= 1e-5 && self.fold_load <= 1e-5, "{self:?}");
+    }
+}
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+}
+
+fn stiffness_gap(a: f64, b: f64) -> f64 {
+    if a.is_finite() || b.is_finite() {
+        (a - b).abs() / (1.0 + a.abs())
+    } else {
+        assert!(a == b || (a.is_nan() && b.is_nan()), "{a} vs {b}");
+        0.0
+    }
+}
+
+/// The curve on both kernels: the same labels, stability, event kinds, indices and labels;
+/// returns the largest numeric differences and the event kinds.
+fn compare(c: &Chain, dxs: &[f64], follow: Follow, dy: f64) -> (Gap, Vec<EventKind>) {
+    let o = CurveOptions::default();
+    let a = force_deflection_dense(c, dxs, follow, dy, &o).unwrap();
+    let b = force_deflection(c, dxs, follow, dy, &o).unwrap();
+    let fscale = c.stiffness().iter().fold(0.0f64, |m, &v| m.max(v)) / c.total_length();
+    let mut g = Gap::default();
+    assert_eq!(a.points.len(), b.points.len());
+    for (i, (p, s)) in a.points.iter().zip(&b.points).enumerate() {
+        assert_eq!(p.label, s.label, "point {i}");
+        assert_eq!(p.stable, s.stable, "point {i}");
+        g.q = g.q.max(max_diff(&p.q, &s.q));
+        g.f = g.f.max((p.f - s.f).norm() / fscale);
+        g.k = g.k.max(stiffness_gap(p.stiffness, s.stiffness));
+    }
+    let kinds = |v: &[Event]| v.iter().map(|e| (e.kind, e.index)).collect::<Vec<_>>();
     assert_eq!(
-        a.events.len(),
-        b.events.len(),
+        kinds(&a.events),
+        kinds(&b.events),
         "{:?}\n{:?}",
         a.events,
         b.events
     );
     for (x, y) in a.events.iter().zip(&b.events) {
-        assert_eq!(x.kind, y.kind);
-        assert_eq!(x.index, y.index);
-        assert!((x.dx - y.dx).abs() <= 1e-12);
-        assert!((x.axial_load - y.axial_load).abs() <= 1e-9 * (1.0 + x.axial_load.abs()));
+        assert_eq!(x.label_before, y.label_before);
+        assert_eq!(x.label_after, y.label_after);
+        g.event_dx = g.event_dx.max((x.dx - y.dx).abs() / c.total_length());
+        let load = (x.axial_load - y.axial_load).abs() / (fscale + x.axial_load.abs());
+        let before = max_diff(&x.q_before, &y.q_before);
+        g.event_q = g.event_q.max(max_diff(&x.q_after, &y.q_after));
+        g.event_k = g
+            .event_k
+            .max(stiffness_gap(x.stiffness_after, y.stiffness_after));
+        if x.kind == EventKind::Snap {
+            g.fold_q = g.fold_q.max(before);
+            g.fold_load = g.fold_load.max(load);
+        } else {
+            g.event_q = g.event_q.max(before);
+            g.event_load = g.event_load.max(load);
+            g.event_k = g
+                .event_k
+                .max(stiffness_gap(x.stiffness_before, y.stiffness_before));
+        }
     }
+    (g, a.events.iter().map(|e| e.kind).collect())
 }
 
-#[test]
-#[ignore = "follow_long, the O(n) stable follower, does not yet locate events or take the rotated-straight rule of the public dense follower (curve.rs); kept out of the public path until it does"]
-fn stable_curve_of_the_three_link_z_chain_equals_the_dense_one() {
+fn three_link_z() -> Chain {
     let (a1, a2) = (PI / 10.0, -PI / 10.0);
-    let c = Chain::new(
+    Chain::new(
         vec![1.0; 3],
         vec![0.0, 1.0, 1.0],
         Some(vec![phi_on_axis(a1, a2), a1, a2]),
     )
-    .unwrap();
-    compare_curves(&c, &linspace(0.0, 1.5, 76), 1e-10);
+    .unwrap()
 }
 
 #[test]
-#[ignore = "follow_long, the O(n) stable follower, does not yet locate events or take the rotated-straight rule of the public dense follower (curve.rs); kept out of the public path until it does"]
+fn stable_curve_of_the_three_link_z_chain_equals_the_dense_one() {
+    let (g, kinds) = compare(
+        &three_link_z(),
+        &linspace(0.0, 1.5, 76),
+        Follow::Stable,
+        0.0,
+    );
+    assert_eq!(kinds, [EventKind::Buckling]);
+    g.check();
+}
+
+#[test]
 fn stable_curves_of_table1_chains_equal_the_dense_ones() {
+    let mut all = Vec::new();
     for q0 in [
         [-0.3179, 0.0558, 0.3804, 0.3524],
         [-0.2417, 0.6821, -0.7958, 0.5170],
     ] {
         let c = Chain::new(vec![1.0; 4], vec![1.0; 4], Some(q0.to_vec())).unwrap();
-        compare_curves(&c, &linspace(0.0, 2.0, 81), 1e-10);
+        let (g, kinds) = compare(&c, &linspace(0.0, 2.0, 81), Follow::Stable, 0.0);
+        g.check();
+        all.extend(kinds);
     }
+    assert!(all.contains(&EventKind::QuasiBuckling), "{all:?}");
 }
 
 #[test]
-#[ignore = "follow_long, the O(n) stable follower, does not yet locate events or take the rotated-straight rule of the public dense follower (curve.rs); kept out of the public path until it does"]
 fn stable_curves_of_random_chains_equal_the_dense_ones() {
     let mut r = Rng(0x9e3779b97f4a7c15);
+    let mut gap = Gap::default();
     for t in 0..24 {
         let n = 2 + t % 9;
         let c = random_chain(&mut r, n, t % 3 == 0, t % 2 == 0);
         let dmax = 0.6 * c.total_length();
-        compare_curves(&c, &linspace(0.0, dmax, 41), 1e-10);
+        let (g, _) = compare(&c, &linspace(0.0, dmax, 41), Follow::Stable, 0.0);
+        gap = gap.max(g);
     }
+    println!("random chains: {gap:?}");
+    gap.check();
+}
+
+/// Strongly bent chains pushed past their base: limit points, knees and snaps (the branch
+/// ends at a fold in dx), some with a transverse offset `dy`.
+#[test]
+fn snapping_and_offset_curves_equal_the_dense_ones() {
+    let mut r = Rng(0x2545f4914f6cdd1d);
+    let (mut gap, mut kinds) = (Gap::default(), Vec::new());
+    let mut compared = 0;
+    for t in 0..60 {
+        let n = 3 + t % 5;
+        let l: Vec<f64> = (0..n).map(|_| 0.5 + r.next()).collect();
+        let k: Vec<f64> = (0..n).map(|_| 0.3 + 2.0 * r.next()).collect();
+        let q0: Vec<f64> = (0..n).map(|_| 3.0 * (r.next() - 0.5)).collect();
+        let c = Chain::new(l, k, Some(q0)).unwrap();
+        let x0 = chainstiff_core::kinematics::tip(&c, c.initial_angles()).x;
+        let dmax = x0 + 0.5 * c.total_length();
+        if dmax <= 0.0 {
+            continue;
+        }
+        let dy = if t % 4 == 3 {
+            0.05 * c.total_length()
+        } else {
+            0.0
+        };
+        let dxs = linspace(0.0, dmax, 41);
+        let o = CurveOptions::default();
+        if force_deflection_dense(&c, &dxs, Follow::Stable, dy, &o).is_err() {
+            // out of reach with the offset: both paths refuse it alike
+            assert!(force_deflection(&c, &dxs, Follow::Stable, dy, &o).is_err());
+            continue;
+        }
+        let (g, ks) = compare(&c, &dxs, Follow::Stable, dy);
+        gap = gap.max(g);
+        kinds.extend(ks);
+        compared += 1;
+    }
+    println!("bent chains ({compared}): {gap:?}");
+    gap.check();
+    assert!(compared >= 30);
+    for kind in [
+        EventKind::Snap,
+        EventKind::LimitPoint,
+        EventKind::QuasiBuckling,
+    ] {
+        assert!(kinds.contains(&kind), "{kind:?} not met: {kinds:?}");
+    }
+}
+
+/// Straight chains leave the straight shape at dx = 0: plain, rotated (the oblique push),
+/// with a passive base (the pinned column); from dx = 0 and from a first sample past it.
+#[test]
+fn bifurcating_straight_chains_equal_the_dense_ones() {
+    let mut gap = Gap::default();
+    let cases = [
+        Chain::uniform(5, 1.0, 1.0, false).unwrap(),
+        Chain::new(vec![1.0; 4], vec![1.0; 4], Some(vec![0.3, 0.0, 0.0, 0.0])).unwrap(),
+        Chain::uniform(20, 0.05, 20.0, true).unwrap(),
+        Chain::new(vec![1.0, 0.7, 1.3], vec![0.0, 2.0, 1.0], None).unwrap(),
+    ];
+    for c in &cases {
+        let sum = c.total_length();
+        for dxs in [
+            linspace(0.0, 0.5 * sum, 51),
+            linspace(0.01 * sum, 0.3 * sum, 31),
+        ] {
+            let (g, kinds) = compare(c, &dxs, Follow::Stable, 0.0);
+            assert_eq!(kinds.first(), Some(&EventKind::Bifurcation), "{c:?}");
+            gap = gap.max(g);
+        }
+    }
+    println!("straight chains: {gap:?}");
+    gap.check();
+}
+
+/// `follow = "global"`: the grid's minima and the branch switches located where the
+/// energies cross, on both kernels.
+#[test]
+fn global_curves_equal_the_dense_ones() {
+    let z = Chain::new(
+        vec![1.0; 4],
+        vec![1.0; 4],
+        Some(vec![-0.2417, 0.6821, -0.7958, 0.5170]),
+    )
+    .unwrap();
+    let (g, kinds) = compare(&z, &linspace(0.0, 1.2, 61), Follow::Global, 0.0);
+    assert_eq!(kinds, [EventKind::QuasiBuckling, EventKind::Buckling]);
+    g.check();
+    let (g, _) = compare(
+        &three_link_z(),
+        &linspace(0.0, 1.0, 41),
+        Follow::Global,
+        0.0,
+    );
+    g.check();
+    let (g, kinds) = compare(
+        &Chain::uniform(3, 1.0, 1.0, false).unwrap(),
+        &linspace(0.0, 1.0, 21),
+        Follow::Global,
+        0.0,
+    );
+    assert_eq!(kinds.first(), Some(&EventKind::Bifurcation));
+    g.check();
 }
 
 #[test]

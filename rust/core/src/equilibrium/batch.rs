@@ -61,8 +61,8 @@ pub fn force_deflection_curves(
     opts: &CurveOptions,
 ) -> Result<Vec<Curve>> {
     let b = lengths.len();
-    super::curve::check_opts(opts)?;
-    super::curve::check_dx_values(dx_values)?;
+    super::sweep::check_opts(opts)?;
+    super::sweep::check_dx_values(dx_values)?;
     super::check_finite("dy", dy)?;
     if stiffness.len() != b {
         return Err(Error::invalid(

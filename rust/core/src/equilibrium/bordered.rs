@@ -555,6 +555,25 @@ pub fn sensitivities(
     Ok(Some(([to_q(&t0)?, to_q(&t1)?], df)))
 }
 
+/// Solves `M [dq; dF] = [r; g]` (relative angles, tip force; the KKT Jacobian of the
+/// residual `[k (q - q0) - J^T F ; tip - target]`) through the bordered system in absolute
+/// angles: `r` maps to `D^T r`, `dq = D dtheta`, `dF = -nu`. `None` when `M` is singular.
+pub fn kkt_solve(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+    r: &[f64],
+    g: Vector2<f64>,
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+    let lk = Links::new(chain.lengths(), q)?;
+    let m = Bordered::new(chain, &lk, f, 0.0)?;
+    let rt = to_theta_gradient(r)?;
+    let Some((dth, nu)) = m.solve(&rt, g)? else {
+        return Ok(None);
+    };
+    Ok(Some((to_q(&dth)?, -nu)))
+}
+
 /// `dF / d tip` at `(q, F)`, NaN where the KKT matrix is singular.
 pub fn kkt_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<Matrix2<f64>> {
     Ok(sensitivities(chain, q, f)?

@@ -14,6 +14,13 @@
 //!   maximum under displacement control; under force control the chain snaps there).
 //! - `quasi-buckling`: a knee of a stable branch (see [`segment_events`] for the criterion).
 
+use super::continuation::trace;
+use super::curve::CurveOptions;
+use super::kernels::{Kernels, Tangent};
+use super::target;
+use crate::chain::Chain;
+use crate::shape::equilibrium_label;
+
 /// Kind of an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EventKind {
@@ -70,18 +77,68 @@ pub fn jump_kind(branch_continues: bool) -> EventKind {
     }
 }
 
-/// A state of a stable branch: deflection, angles, force, tangent stiffness, label.
+/// A state of a stable branch: deflection, angles, force, its tangent (`None` where the KKT
+/// matrix is singular), tangent stiffness `k_t` (`inf` on the straight shape, NaN where
+/// singular) and the fall rate `s = -d k_t / d dx` (NaN where not needed or singular).
 #[derive(Debug, Clone)]
 pub(crate) struct BranchPoint {
     pub d: f64,
     pub q: Vec<f64>,
     pub f: nalgebra::Vector2<f64>,
     pub k: f64,
-    pub label: String,
+    pub s: f64,
+    pub tangent: Option<Tangent>,
+}
+
+impl BranchPoint {
+    /// The state `(q, F)` at `d` with its tangent and stiffness `k`; the fall rate is
+    /// computed where the stiffness is finite (the states the event rules look at).
+    pub fn new<K: Kernels>(
+        kern: &K,
+        chain: &Chain,
+        d: f64,
+        (q, f): (Vec<f64>, nalgebra::Vector2<f64>),
+        tangent: Option<Tangent>,
+        k: f64,
+    ) -> crate::Result<BranchPoint> {
+        let s = match &tangent {
+            Some(t) if k.is_finite() => kern.fall_rate(chain, &q, f, t)?,
+            _ => f64::NAN,
+        };
+        Ok(BranchPoint {
+            d,
+            q,
+            f,
+            k,
+            s,
+            tangent,
+        })
+    }
 }
 
 /// The continuous stable branch `d -> state` (`None` where it cannot be followed).
 pub(crate) type BranchFn<'a> = dyn Fn(f64) -> crate::Result<Option<BranchPoint>> + 'a;
+
+/// Step of the central difference of the fall rate whose root is a knee (times `sum L`):
+/// small against the knee's width (`quasi_window`), so the root is the rate's maximum to
+/// `RATE_STEP^2 / quasi_window`, and large enough that rounding in the rate moves it by
+/// less than [`LOCATE_TOL`].
+pub(crate) const RATE_STEP: f64 = 1e-4;
+
+/// A maximum of the fall rate within this of a segment's end (times `sum L`) is no knee.
+pub(crate) const KNEE_END_MARGIN: f64 = 2e-4;
+
+/// Location tolerance of limit points and knees (times `sum L`).
+pub(crate) const LOCATE_TOL: f64 = 1e-12;
+
+/// Two knees closer than this many location tolerances (`1e-7 sum L`) are one.
+const KNEE_MERGE: f64 = 1e5;
+
+/// Nodes of a segment closer than this (times `sum L`) are one.
+const NODE_MERGE: f64 = 1e-15;
+
+/// An event at `dx` is recorded at the first sample `>= dx - INDEX_SLACK sum L`.
+pub(crate) const INDEX_SLACK: f64 = 1e-12;
 
 /// Root of `g` on `[a, b]` (`g(a) > 0 >= g(b)`) by the Illinois variant of regula falsi,
 /// to `tol` in the abscissa; `g` returning `None` counts as `<= 0`.
@@ -171,7 +228,67 @@ fn golden_max(
     Ok(0.5 * (a + b))
 }
 
-fn event_at(kind: EventKind, at: &BranchPoint, before: &BranchPoint, after: &BranchPoint) -> Event {
+/// Golden-section search on the fall rate ends at this fraction of its bracket; the root of
+/// the central difference is then bracketed around its result.
+const GOLDEN_COARSE: f64 = 1e-3;
+
+/// The maximum of the fall rate `s` near its sampled maximum `m` (neighbours `a <= m <= b`):
+/// the root of the central difference `g(d) = s(d + h) - s(d - h)` (`g > 0` on the rising
+/// side) by Illinois. Well conditioned: `g` crosses zero with slope `2 h s''`, so an error
+/// `e` in `s` moves the root by about `e / (h s'')`, where a search on `s` itself moves by
+/// `sqrt(e / s'')`. The root is bracketed by `[a, m]` or `[m, b]` when `g` changes sign
+/// there; otherwise (a maximum between an end node and its neighbour, or none) a coarse
+/// golden-section search on `s` finds the maximum and the bracket is widened around it from
+/// the search's last bracket; with no sign change at all (`s` monotone up to an end) the
+/// search's result is returned.
+fn rate_peak(
+    s: &dyn Fn(f64) -> crate::Result<f64>,
+    (a, m, b): (f64, f64, f64),
+    h: f64,
+    tol: f64,
+) -> crate::Result<f64> {
+    let g = |d: f64| -> crate::Result<Option<f64>> {
+        let v = s(d + h)? - s(d - h)?;
+        Ok((!v.is_nan()).then_some(v))
+    };
+    let rising = |v: Option<f64>| v.is_some_and(|x| x > 0.0 && x.is_finite());
+    let falling = |v: Option<f64>| v.is_some_and(|x| x <= 0.0 && x.is_finite());
+    let root = |lo: f64, hi: f64| -> crate::Result<Option<f64>> {
+        let (glo, ghi) = (g(lo)?, g(hi)?);
+        match (glo, ghi) {
+            (Some(x), Some(y)) if rising(glo) && falling(ghi) => {
+                Ok(Some(illinois(&g, lo, hi, x, y, tol)?))
+            }
+            _ => Ok(None),
+        }
+    };
+    for (lo, hi) in [(a, m), (m, b)] {
+        if lo < hi {
+            if let Some(d) = root(lo, hi)? {
+                return Ok(d);
+            }
+        }
+    }
+    let coarse = GOLDEN_COARSE * (b - a);
+    let dg = golden_max(s, a, b, coarse)?;
+    let mut w = coarse;
+    while w <= b - a {
+        let (lo, hi) = ((dg - w).max(a), (dg + w).min(b));
+        if let Some(d) = root(lo, hi)? {
+            return Ok(d);
+        }
+        w *= 2.0;
+    }
+    Ok(dg)
+}
+
+fn event_at(
+    lengths: &[f64],
+    kind: EventKind,
+    at: &BranchPoint,
+    before: &BranchPoint,
+    after: &BranchPoint,
+) -> Event {
     Event {
         kind,
         index: 0,
@@ -181,32 +298,36 @@ fn event_at(kind: EventKind, at: &BranchPoint, before: &BranchPoint, after: &Bra
         stiffness_after: after.k,
         q_before: before.q.clone(),
         q_after: after.q.clone(),
-        label_before: before.label.clone(),
-        label_after: after.label.clone(),
+        label_before: equilibrium_label(lengths, &before.q),
+        label_after: equilibrium_label(lengths, &after.q),
     }
 }
 
 /// Limit points and quasi-buckling events of one stable branch segment, located on the
 /// continuous branch `eval` (`nodes`: its sampled states, `d` increasing, all on the branch).
 /// `index` of the events is left 0 (set by the caller). `w` is the window `quasi_window *
-/// sum L`, `h` the finite-difference step of the stiffness rate, `tol` the location tolerance.
+/// sum L`, `h` the step of the central difference whose root is the knee, `margin` the
+/// distance from the segment's ends within which a maximum is no knee, `tol` the location
+/// tolerance.
 ///
 /// - `limit-point`: the tangent stiffness `k_t = d axial_load / d dx` crosses zero from
 ///   above between two nodes; located by Illinois on `k_t(d)`. A force maximum under
 ///   displacement control: under force control the chain snaps there.
-/// - `quasi-buckling`: a knee of the branch. The fall rate `s(d) = -k_t'(d)` (central
-///   differences of `k_t` on the branch) has an interior local maximum `d*` (refined by
-///   golden-section search between the neighbours of the sampled maximum), and across the
+/// - `quasi-buckling`: a knee of the branch. The fall rate `s(d) = -k_t'(d)` (the
+///   second-order sensitivity of the branch, [`BranchPoint::s`]) has an interior local
+///   maximum `d*` (the root of `s(d + h) - s(d - h)` between the neighbours of the sampled
+///   maximum, [`rate_peak`]), and across the
 ///   window `[d* - w/2, d* + w/2]` (clamped to the segment) the stiffness collapses by at
 ///   least `ratio` while staying positive: `k_t(d* - w/2) >= ratio k_t(d* + w/2) > 0`,
 ///   `k_t(d*) > 0`. Scale-free (a ratio of stiffnesses, a window relative to the chain
 ///   length); a fall through zero is a limit point, not a quasi-buckling.
 pub(crate) fn segment_events(
+    lengths: &[f64],
     nodes: &[BranchPoint],
     eval: &BranchFn<'_>,
     w: f64,
     ratio: f64,
-    h: f64,
+    (h, margin): (f64, f64),
     tol: f64,
 ) -> crate::Result<Vec<Event>> {
     let mut out = Vec::new();
@@ -223,27 +344,13 @@ pub(crate) fn segment_events(
         if ka.is_finite() && kb.is_finite() && ka > 0.0 && kb <= 0.0 {
             let d = illinois(&kof, nodes[i].d, nodes[i + 1].d, ka, kb, tol)?;
             if let (Some(p), Some(b), Some(a)) = (at(d)?, at(d - 0.5 * w)?, at(d + 0.5 * w)?) {
-                out.push(event_at(EventKind::LimitPoint, &p, &b, &a));
+                out.push(event_at(lengths, EventKind::LimitPoint, &p, &b, &a));
             }
         }
     }
-    // knees: local maxima of the fall rate
-    // central differences, one-sided within `h` of the segment's ends
-    let rate = |d: f64| -> crate::Result<f64> {
-        let (a, b) = ((d - h).max(lo), (d + h).min(hi));
-        if b - a < h {
-            return Ok(f64::NAN);
-        }
-        match (kof(b)?, kof(a)?) {
-            (Some(kp), Some(km)) => Ok(-(kp - km) / (b - a)),
-            _ => Ok(f64::NAN),
-        }
-    };
-    let mut s = Vec::with_capacity(m);
-    for p in nodes {
-        crate::cancel::check()?;
-        s.push(rate(p.d)?);
-    }
+    // knees: local maxima of the fall rate (from the second-order sensitivity)
+    let rate = |d: f64| -> crate::Result<f64> { Ok(at(d)?.map_or(f64::NAN, |p| p.s)) };
+    let s: Vec<f64> = nodes.iter().map(|p| p.s).collect();
     let mut knees: Vec<f64> = Vec::new();
     for i in 0..m {
         let si = s[i];
@@ -274,11 +381,11 @@ pub(crate) fn segment_events(
             Ok(if v.is_finite() { v } else { f64::NEG_INFINITY })
         };
         let (ba, bb) = (nodes[i.saturating_sub(1)].d, nodes[(i + 1).min(m - 1)].d);
-        let dstar = golden_max(&rate_or_low, ba, bb, tol)?;
-        if dstar - lo <= 2.0 * h || hi - dstar <= 2.0 * h {
+        let dstar = rate_peak(&rate_or_low, (ba, d, bb), h, tol)?;
+        if dstar - lo <= margin || hi - dstar <= margin {
             continue;
         }
-        if knees.iter().any(|&k| (k - dstar).abs() <= 1e3 * tol) {
+        if knees.iter().any(|&k| (k - dstar).abs() <= KNEE_MERGE * tol) {
             continue;
         }
         let (Some(p), Some(b), Some(a)) = (at(dstar)?, at(dstar - 0.5 * w)?, at(dstar + 0.5 * w)?)
@@ -287,8 +394,95 @@ pub(crate) fn segment_events(
         };
         if p.k > 0.0 && a.k > 0.0 && b.k >= ratio * a.k {
             knees.push(dstar);
-            out.push(event_at(EventKind::QuasiBuckling, &p, &b, &a));
+            out.push(event_at(lengths, EventKind::QuasiBuckling, &p, &b, &a));
         }
+    }
+    Ok(out)
+}
+
+/// The state `(q, F)` at `d` as a branch point: its tangent and tangent stiffness.
+pub(crate) fn branch_point<K: Kernels>(
+    kern: &K,
+    chain: &Chain,
+    d: f64,
+    (q, f): (Vec<f64>, nalgebra::Vector2<f64>),
+) -> crate::Result<BranchPoint> {
+    let tangent = kern.tangent(chain, &q, f)?;
+    let k = tangent.as_ref().map_or(f64::NAN, Tangent::stiffness);
+    BranchPoint::new(kern, chain, d, (q, f), tangent, k)
+}
+
+/// The stable branch through the sampled `nodes` (non-straight), evaluated at `d` (fixed
+/// `dy`) by continuation from the nearest node; `None` where it cannot be followed or is not
+/// a strict minimum there.
+fn eval_branch<K: Kernels>(
+    kern: &K,
+    chain: &Chain,
+    nodes: &[BranchPoint],
+    d: f64,
+    dy: f64,
+    hmax: f64,
+) -> crate::Result<Option<BranchPoint>> {
+    let Some(start) = nodes
+        .iter()
+        .min_by(|a, b| (a.d - d).abs().total_cmp(&(b.d - d).abs()))
+    else {
+        return Ok(None);
+    };
+    let (t0, t1) = (target(chain, start.d, dy), target(chain, d, dy));
+    let hmin = super::continuation::TRACE_HMIN * chain.total_length();
+    let tangent = start.tangent.as_ref();
+    let Some((q, f)) = trace(kern, chain, &start.q, start.f, tangent, t0, t1, hmax, hmin)? else {
+        return Ok(None);
+    };
+    if !kern.is_min(chain, &q, f)? {
+        return Ok(None);
+    }
+    Ok(Some(branch_point(kern, chain, d, (q, f))?))
+}
+
+/// Limit points and quasi-buckling events of the followed stable branches, given as
+/// `(segment, state)` in order (a jump or the bifurcation starts a new segment; straight
+/// states, whose stiffness is infinite, are skipped), located on the continuous branches by
+/// [`segment_events`]; `index` is the first sample of `dxs` at or after the event.
+pub(crate) fn branch_events<K: Kernels>(
+    kern: &K,
+    chain: &Chain,
+    nodes: &[(usize, BranchPoint)],
+    dxs: &[f64],
+    dy: f64,
+    opts: &CurveOptions,
+) -> crate::Result<Vec<Event>> {
+    let sum_l = chain.total_length();
+    let mut out = Vec::new();
+    for seg in nodes.chunk_by(|a, b| a.0 == b.0) {
+        let mut pts: Vec<BranchPoint> = seg
+            .iter()
+            .filter(|(_, p)| p.k.is_finite())
+            .map(|(_, p)| p.clone())
+            .collect();
+        pts.sort_by(|a, b| a.d.total_cmp(&b.d));
+        pts.dedup_by(|a, b| (a.d - b.d).abs() <= NODE_MERGE * sum_l);
+        if pts.len() < 2 {
+            continue;
+        }
+        let hmax = opts.hmax * sum_l;
+        let eval = |d: f64| eval_branch(kern, chain, &pts, d, dy, hmax);
+        out.extend(segment_events(
+            chain.lengths(),
+            &pts,
+            &eval,
+            opts.quasi_window * sum_l,
+            opts.quasi_ratio,
+            (RATE_STEP * sum_l, KNEE_END_MARGIN * sum_l),
+            LOCATE_TOL * sum_l,
+        )?);
+    }
+    for e in out.iter_mut() {
+        e.index = dxs
+            .iter()
+            .position(|&d| d >= e.dx - INDEX_SLACK * sum_l)
+            .unwrap_or(dxs.len() - 1);
     }
     Ok(out)
 }

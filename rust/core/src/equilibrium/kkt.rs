@@ -233,11 +233,76 @@ pub fn tip_stiffness(chain: &Chain, q: &[f64], fx: f64, fy: f64) -> Result<Matri
     super::bordered::kkt_stiffness(chain, q, Vector2::new(fx, fy))
 }
 
+/// Solves `M [dq; dF] = [r; g]` with the dense KKT matrix at `(q, F)` (LU, least squares
+/// when singular); `None` when there is no finite solution.
+pub(crate) fn kkt_solve(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+    r: &[f64],
+    g: Vector2<f64>,
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+    let n = chain.n();
+    let m = kkt_matrix(chain, q, f)?;
+    let rhs = DMatrix::from_iterator(n + 2, 1, r.iter().copied().chain([g.x, g.y]));
+    Ok(solve(&m, &rhs).map(|x| {
+        (
+            x.rows(0, n).iter().copied().collect(),
+            Vector2::new(x[n], x[n + 1]),
+        )
+    }))
+}
+
+/// The second variation `D^2 R(q, F)[v, v]` of the KKT residual
+/// `R = [k (q - q0) - J^T F ; tip(q) - target]` in the direction `v = (a, b)` (`a` angles,
+/// `b` force), O(n). With `phi_j = a_1 + ... + a_j` and the link projections
+/// `c_j = L_j cos theta_j`, `s_j = L_j sin theta_j`, the suffix sums
+/// `A_i = sum_{j>=i} s_j phi_j^2`, `B_i = sum_{j>=i} c_j phi_j^2`, `C_i = sum_{j>=i} c_j phi_j`,
+/// `E_i = sum_{j>=i} s_j phi_j` give
+///
+/// ```text
+/// D^2 R_i   = -fx A_i + fy B_i + 2 bx C_i + 2 by E_i     (i = 1..n; J^T F is linear in F)
+/// D^2 tip   = (-B_1, -A_1)
+/// ```
+///
+/// Along a branch `R(u(t), t) = 0` with `u' = M^-1 [0; e]`, `M u'' = -D^2 R[u', u']`.
+pub(crate) fn second_variation(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+    a: &[f64],
+    b: Vector2<f64>,
+) -> Result<(Vec<f64>, Vector2<f64>)> {
+    let n = chain.n();
+    let mut w = crate::alloc::try_filled("the second variation of the KKT residual", n, n, 0.0)?;
+    // phi_j and theta_j are prefix sums, the A..E suffix sums: one pass each way
+    let mut terms = crate::alloc::try_filled(
+        "the second variation of the KKT residual",
+        n,
+        n,
+        [0.0f64; 4],
+    )?;
+    let (mut th, mut phi) = (0.0f64, 0.0f64);
+    for j in 0..n {
+        th += q[j];
+        phi += a[j];
+        let (sn, cs) = th.sin_cos();
+        let (cj, sj) = (chain.lengths()[j] * cs, chain.lengths()[j] * sn);
+        terms[j] = [sj * phi * phi, cj * phi * phi, cj * phi, sj * phi];
+    }
+    let mut acc = [0.0f64; 4];
+    for i in (0..n).rev() {
+        for (s, t) in acc.iter_mut().zip(terms[i]) {
+            *s += t;
+        }
+        let [aa, bb, cc, ee] = acc;
+        w[i] = -f.x * aa + f.y * bb + 2.0 * b.x * cc + 2.0 * b.y * ee;
+    }
+    Ok((w, Vector2::new(-acc[1], -acc[0])))
+}
+
 /// Follows the equilibrium `(q, F)` at the target `t0` along the straight target path
-/// `t0 -> t1` by continuation: tangent predictor `[dq; dF] = M^{-1} [0; dt]`, Newton corrector,
-/// steps of at most `hmax` (tip distance), halved down to `hmin` where the corrector fails or
-/// jumps (`max |q - q_pred| > 0.1 + 2 |dq_pred|`). `None` when the branch cannot be followed
-/// (it ends at a fold of the path, or leaves the corrector's reach).
+/// `t0 -> t1` by continuation with the dense kernels ([`super::continuation::trace`]).
 pub(crate) fn trace(
     chain: &Chain,
     q: &[f64],
@@ -247,47 +312,6 @@ pub(crate) fn trace(
     hmax: f64,
     hmin: f64,
 ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
-    let n = chain.n();
-    let dist = (t1 - t0).norm();
-    let mut s = 0.0f64;
-    let mut q = q.to_vec();
-    let mut f = f;
-    let mut h = if dist > 0.0 {
-        (hmax / dist).min(1.0)
-    } else {
-        1.0
-    };
-    let smin = if dist > 0.0 { hmin / dist } else { 1.0 };
-    while s < 1.0 {
-        crate::cancel::check()?;
-        let sn = (s + h).min(1.0);
-        let ta = t0 + (t1 - t0) * s;
-        let tb = t0 + (t1 - t0) * sn;
-        let dt = tb - ta;
-        let (qp, fp, tmax) = match sensitivities(chain, &q, f)? {
-            Some((dq, df)) => {
-                let tq = &dq * dt;
-                let tmax = tq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                ((0..n).map(|i| q[i] + tq[i]).collect(), f + df * dt, tmax)
-            }
-            None => (q.clone(), f, 0.0),
-        };
-        let next = newton(chain, tb, &qp, fp, 30)?.filter(|(qn, _)| {
-            qn.iter()
-                .zip(&qp)
-                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))
-                <= 0.1 + 2.0 * tmax
-        });
-        match next {
-            Some((qn, fnew)) => {
-                q = qn;
-                f = fnew;
-                s = sn;
-                h = (2.0 * h).min(if dist > 0.0 { hmax / dist } else { 1.0 });
-            }
-            None if h > smin => h *= 0.5,
-            None => return Ok(None),
-        }
-    }
-    Ok(Some((q, f)))
+    let dense = super::kernels::Dense;
+    super::continuation::trace(&dense, chain, q, f, None, t0, t1, hmax, hmin)
 }

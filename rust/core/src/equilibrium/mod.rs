@@ -7,10 +7,16 @@
 //!   kinematics for the last two, eq. 9), polished by KKT Newton.
 //! - [`force`]: force control (`k (q - q0) = J^T F` with `F` given).
 //! - [`descent`]: energy minimisation on the constraint `tip(q) = target` (branch switching).
-//! - [`straight`]: the lowest buckling mode of a straight chain (where curves bifurcate).
-//! - [`curve`]: displacement sweeps (`stable` continuation with branch switching, `global`).
-//! - [`events`]: quasi-buckling detection and jump classification.
-//! - [`batch`]: many curves in parallel.
+//! - [`bordered`]: the same KKT system in absolute angles, a tridiagonal matrix bordered by
+//!   the tip Jacobian: Newton, sensitivities and inertia in O(n).
+//! - [`kernels`]: the KKT operations a curve needs, dense or bordered, behind one enum.
+//! - [`continuation`]: the KKT-tangent predictor, the Newton corrector, branch tracing.
+//! - [`straight`]: straight chains, their lowest buckling mode and how curves leave it.
+//! - [`curve`]: displacement sweeps, their points and events; [`follow_stable`] (continuation
+//!   with branch switching) and [`follow_global`] (the grid's global minimum);
+//!   [`sweep`]: their input.
+//! - [`events`]: the event rules and their location on the continuous branch.
+//! - [`batch`], [`rows`]: many curves in parallel.
 //! - [`branches`]: bifurcation diagrams (every branch, its folds and bifurcation points).
 //!
 //! The pure-NumPy twin `chainstiff.reference` follows the same rules and tolerances.
@@ -18,16 +24,20 @@
 pub mod batch;
 pub mod bordered;
 pub mod branches;
+pub mod continuation;
 pub mod curve;
 pub mod descent;
 pub mod events;
-pub mod follow_long;
+pub mod follow_global;
+pub mod follow_stable;
 pub mod force;
 pub mod grid;
+pub mod kernels;
 pub mod kkt;
 pub mod reduced;
 pub mod rows;
 pub mod straight;
+pub mod sweep;
 
 use nalgebra::{Matrix2, Vector2};
 

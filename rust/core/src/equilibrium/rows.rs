@@ -9,7 +9,8 @@
 
 use rayon::prelude::*;
 
-use super::curve::{check_opts, force_deflection, Curve, CurveOptions, Follow};
+use super::curve::{force_deflection, Curve, CurveOptions, Follow};
+use super::sweep::check_opts;
 use crate::buckling::loads::Policy;
 use crate::buckling::{OnInvalid, RowError};
 use crate::chain::Chain;
