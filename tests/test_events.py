@@ -226,6 +226,15 @@ def _bent_chain(draw):
     return cs.Chain(L, k, q0), draw(st.floats(0.15, 0.45)) * sum(L)
 
 
+def _events_agree(mine, theirs, same_index=True):
+    assert [e.kind for e in mine.events] == [e.kind for e in theirs.events]
+    for x, y in zip(mine.events, theirs.events):
+        assert x.dx == pytest.approx(y.dx, abs=1e-6)
+        assert x.axial_load == pytest.approx(y.axial_load, abs=1e-6)
+        assert x.label_after == y.label_after
+        assert x.index == y.index or not same_index
+
+
 @settings(max_examples=30, deadline=None)
 @given(_bent_chain())
 def test_events_agree_with_the_reference_on_random_bent_chains(case):
@@ -233,9 +242,31 @@ def test_events_agree_with_the_reference_on_random_bent_chains(case):
     dxs = np.linspace(0.0, dmax, 31)
     mine = cs.force_deflection(chain, dxs)
     theirs = cs.reference.force_deflection(chain, dxs)
-    assert [e.kind for e in mine.events] == [e.kind for e in theirs.events]
-    for x, y in zip(mine.events, theirs.events):
-        assert x.dx == pytest.approx(y.dx, abs=1e-6)
-        assert x.axial_load == pytest.approx(y.axial_load, abs=1e-6)
-        assert x.index == y.index and x.label_after == y.label_after
     assert np.allclose(mine.axial_load, theirs.axial_load, rtol=0, atol=1e-8)
+    if [e.kind for e in mine.events] == [e.kind for e in theirs.events]:
+        _events_agree(mine, theirs)
+    else:
+        # The reference's golden-section search over two sample spacings can miss a knee much
+        # narrower than them (it assumes one maximum in the bracket); the core brackets the
+        # maximum by the sign of the rate's slope and does not. The reference's own fine sweep
+        # then finds the core's events (a fine sample lands next to the knee).
+        fine = cs.reference.force_deflection(chain, np.linspace(0.0, dmax, 301))
+        _events_agree(mine, fine, same_index=False)
+
+
+def test_a_knee_narrower_than_the_sampling_is_found_where_a_fine_sweep_finds_it():
+    # a CI example: the stiffness collapses from 2.6 to 0.2 within 0.01 at dx = 0.0730, far
+    # inside a sample spacing of 0.07; the knee does not depend on the sampling
+    chain = cs.Chain([0.5, 0.6713781088641824, 0.9933619212432182, 0.5, 1.4999999999999998, 0.5],
+                     [0.0, 0.5, 1.2946416909069909, 0.6037754360820042, 1.0476558617432505,
+                      1.258877764647289],
+                     [0.0, 0.38701823037201166, 0.34967000837265616, -0.36421058022490477,
+                      4.682334973072751e-158, 6.103515625e-05])
+    coarse = cs.force_deflection(chain, np.linspace(0.0, 2.0991330135483297, 31))
+    fine = cs.force_deflection(chain, np.linspace(0.0, 0.2, 401))
+    ref = cs.reference.force_deflection(chain, np.linspace(0.0, 2.0991330135483297, 301))
+    for c in (coarse, fine, ref):
+        assert c.events[0].kind == "quasi-buckling"
+    assert coarse.events[0].dx == pytest.approx(fine.events[0].dx, abs=1e-9)
+    assert coarse.events[0].dx == pytest.approx(ref.events[0].dx, abs=1e-6)
+    assert coarse.events[0].dx == pytest.approx(0.0730232, abs=1e-6)

@@ -179,6 +179,14 @@ fn compare(c: &Chain, dxs: &[f64], follow: Follow, dy: f64) -> (Gap, Vec<EventKi
     (g, a.events.iter().map(|e| e.kind).collect())
 }
 
+/// The paper's Table 1 chains (four unit links, unit stiffness): the U and the Z shape.
+const TABLE1_U: [f64; 4] = [-0.3179, 0.0558, 0.3804, 0.3524];
+const TABLE1_Z: [f64; 4] = [-0.2417, 0.6821, -0.7958, 0.5170];
+
+fn table1(q0: [f64; 4]) -> Chain {
+    Chain::new(vec![1.0; 4], vec![1.0; 4], Some(q0.to_vec())).unwrap()
+}
+
 fn three_link_z() -> Chain {
     let (a1, a2) = (PI / 10.0, -PI / 10.0);
     Chain::new(
@@ -204,11 +212,8 @@ fn stable_curve_of_the_three_link_z_chain_equals_the_dense_one() {
 #[test]
 fn stable_curves_of_table1_chains_equal_the_dense_ones() {
     let mut all = Vec::new();
-    for q0 in [
-        [-0.3179, 0.0558, 0.3804, 0.3524],
-        [-0.2417, 0.6821, -0.7958, 0.5170],
-    ] {
-        let c = Chain::new(vec![1.0; 4], vec![1.0; 4], Some(q0.to_vec())).unwrap();
+    for q0 in [TABLE1_U, TABLE1_Z] {
+        let c = table1(q0);
         let (g, kinds) = compare(&c, &linspace(0.0, 2.0, 81), Follow::Stable, 0.0);
         g.check();
         all.extend(kinds);
@@ -308,13 +313,12 @@ fn bifurcating_straight_chains_equal_the_dense_ones() {
 /// energies cross, on both kernels.
 #[test]
 fn global_curves_equal_the_dense_ones() {
-    let z = Chain::new(
-        vec![1.0; 4],
-        vec![1.0; 4],
-        Some(vec![-0.2417, 0.6821, -0.7958, 0.5170]),
-    )
-    .unwrap();
-    let (g, kinds) = compare(&z, &linspace(0.0, 1.2, 61), Follow::Global, 0.0);
+    let (g, kinds) = compare(
+        &table1(TABLE1_Z),
+        &linspace(0.0, 1.2, 61),
+        Follow::Global,
+        0.0,
+    );
     assert_eq!(kinds, [EventKind::QuasiBuckling, EventKind::Buckling]);
     g.check();
     let (g, _) = compare(

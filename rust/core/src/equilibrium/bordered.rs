@@ -560,10 +560,8 @@ pub fn sensitivities(
 /// angles: `r` maps to `D^T r`, `dq = D dtheta`, `dF = -nu`. `None` when `M` is singular.
 pub fn kkt_solve(
     chain: &Chain,
-    q: &[f64],
-    f: Vector2<f64>,
-    r: &[f64],
-    g: Vector2<f64>,
+    (q, f): (&[f64], Vector2<f64>),
+    (r, g): (&[f64], Vector2<f64>),
 ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
     let lk = Links::new(chain.lengths(), q)?;
     let m = Bordered::new(chain, &lk, f, 0.0)?;

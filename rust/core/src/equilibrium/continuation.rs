@@ -10,9 +10,10 @@
 
 use nalgebra::Vector2;
 
-use super::kernels::{max_abs, max_abs_diff, Kernels, State, Tangent};
+use super::kernels::{Kernels, State, Tangent};
 use crate::chain::Chain;
 use crate::error::Result;
+use crate::norms::{max_abs, max_abs_diff};
 
 /// Newton iterations of the corrector.
 pub(crate) const CORRECTOR_ITERATIONS: usize = 30;
@@ -72,8 +73,8 @@ pub(crate) fn predict(
 
 /// The Newton corrector from the prediction `p` towards `target`; `None` when Newton does not
 /// converge or converges off the predicted branch.
-pub(crate) fn correct<K: Kernels>(
-    kern: &K,
+pub(crate) fn correct(
+    kern: Kernels,
     chain: &Chain,
     target: Vector2<f64>,
     p: &Prediction,
@@ -84,8 +85,8 @@ pub(crate) fn correct<K: Kernels>(
 }
 
 /// One predictor-corrector step from `(q, F)` at `t0` (with its tangent, when known) to `t1`.
-pub(crate) fn step<K: Kernels>(
-    kern: &K,
+pub(crate) fn step(
+    kern: Kernels,
     chain: &Chain,
     (q, f): (&[f64], Vector2<f64>),
     tangent: Option<&Tangent>,
@@ -102,8 +103,8 @@ pub(crate) fn step<K: Kernels>(
 /// `(q, F)` when the caller knows it. `None` when the branch cannot be followed (it ends at a
 /// fold of the path, or leaves the corrector's reach).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn trace<K: Kernels>(
-    kern: &K,
+pub(crate) fn trace(
+    kern: Kernels,
     chain: &Chain,
     q: &[f64],
     f: Vector2<f64>,

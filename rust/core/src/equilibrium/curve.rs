@@ -17,7 +17,7 @@ use super::events::Event;
 use super::follow_global::follow_global;
 use super::follow_stable::follow_stable;
 use super::grid::GridOptions;
-use super::kernels::{Bordered, Dense, Kernels, Tangent};
+use super::kernels::{Kernels, Tangent};
 use super::straight::STRAIGHT;
 use super::sweep::{check_opts, check_sweep};
 use crate::chain::Chain;
@@ -113,6 +113,18 @@ pub(crate) fn curve_stiffness(label: &str, tangent: Option<&Tangent>) -> f64 {
     tangent.map_or(f64::NAN, Tangent::stiffness)
 }
 
+/// A validated sweep: the deflections `dxs` (strictly increasing), the fixed `dy` and the
+/// options.
+#[derive(Clone, Copy)]
+pub(crate) struct Sweep<'a> {
+    pub dxs: &'a [f64],
+    pub dy: f64,
+    pub opts: &'a CurveOptions,
+}
+
+/// What a follower returns: the followed states and the events (unsorted).
+pub(crate) type Followed = Result<(Vec<Row>, Vec<Event>)>;
+
 /// A followed state of a curve, before it is measured into a [`CurvePoint`].
 pub(crate) struct Row {
     pub q: Vec<f64>,
@@ -123,17 +135,22 @@ pub(crate) struct Row {
 }
 
 /// The curve of the validated sweep with the kernels `kern`.
-fn curve_with<K: Kernels>(
-    kern: &K,
+fn curve_with(
+    kern: Kernels,
     chain: &Chain,
     dx_values: &[f64],
     follow: Follow,
     dy: f64,
     opts: &CurveOptions,
 ) -> Result<Curve> {
+    let sweep = Sweep {
+        dxs: dx_values,
+        dy,
+        opts,
+    };
     let (rows, mut events) = match follow {
-        Follow::Stable => follow_stable(kern, chain, dx_values, dy, opts)?,
-        Follow::Global => follow_global(kern, chain, dx_values, dy, opts)?,
+        Follow::Stable => follow_stable(kern, chain, sweep)?,
+        Follow::Global => follow_global(kern, chain, sweep)?,
     };
     let p0 = tip(chain, chain.initial_angles());
     let points: Vec<CurvePoint> = rows
@@ -171,7 +188,7 @@ pub fn force_deflection(
 ) -> Result<Curve> {
     check_opts(opts)?;
     check_sweep(chain, dx_values, dy)?;
-    curve_with(&Bordered, chain, dx_values, follow, dy, opts)
+    curve_with(Kernels::Bordered, chain, dx_values, follow, dy, opts)
 }
 
 /// The same curve on the dense kernels (O(n^3) per step; the check of the O(n) path).
@@ -193,5 +210,5 @@ pub fn force_deflection_dense(
         chain.n(),
         cells.unwrap_or(usize::MAX / 8),
     )?);
-    curve_with(&Dense, chain, dx_values, follow, dy, opts)
+    curve_with(Kernels::Dense, chain, dx_values, follow, dy, opts)
 }

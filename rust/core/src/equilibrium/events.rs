@@ -15,7 +15,7 @@
 //! - `quasi-buckling`: a knee of a stable branch (see [`segment_events`] for the criterion).
 
 use super::continuation::trace;
-use super::curve::CurveOptions;
+use super::curve::Sweep;
 use super::kernels::{Kernels, Tangent};
 use super::target;
 use crate::chain::Chain;
@@ -93,8 +93,8 @@ pub(crate) struct BranchPoint {
 impl BranchPoint {
     /// The state `(q, F)` at `d` with its tangent and stiffness `k`; the fall rate is
     /// computed where the stiffness is finite (the states the event rules look at).
-    pub fn new<K: Kernels>(
-        kern: &K,
+    pub fn new(
+        kern: Kernels,
         chain: &Chain,
         d: f64,
         (q, f): (Vec<f64>, nalgebra::Vector2<f64>),
@@ -119,10 +119,11 @@ impl BranchPoint {
 /// The continuous stable branch `d -> state` (`None` where it cannot be followed).
 pub(crate) type BranchFn<'a> = dyn Fn(f64) -> crate::Result<Option<BranchPoint>> + 'a;
 
-/// Step of the central difference of the fall rate whose root is a knee (times `sum L`):
-/// small against the knee's width (`quasi_window`), so the root is the rate's maximum to
-/// `RATE_STEP^2 / quasi_window`, and large enough that rounding in the rate moves it by
-/// less than [`LOCATE_TOL`].
+/// Step of the central difference of the fall rate whose root is a knee, and of the
+/// difference quotient of the stiffness that brackets it where the samples do not (times
+/// `sum L`): small against a knee's width (`quasi_window`), so the root is the rate's
+/// maximum to `RATE_STEP^2 / quasi_window`, and large enough that rounding in the rate moves
+/// it by less than [`LOCATE_TOL`].
 pub(crate) const RATE_STEP: f64 = 1e-4;
 
 /// A maximum of the fall rate within this of a segment's end (times `sum L`) is no knee.
@@ -228,21 +229,21 @@ fn golden_max(
     Ok(0.5 * (a + b))
 }
 
-/// Golden-section search on the fall rate ends at this fraction of its bracket; the root of
-/// the central difference is then bracketed around its result.
-const GOLDEN_COARSE: f64 = 1e-3;
-
 /// The maximum of the fall rate `s` near its sampled maximum `m` (neighbours `a <= m <= b`):
 /// the root of the central difference `g(d) = s(d + h) - s(d - h)` (`g > 0` on the rising
-/// side) by Illinois. Well conditioned: `g` crosses zero with slope `2 h s''`, so an error
-/// `e` in `s` moves the root by about `e / (h s'')`, where a search on `s` itself moves by
-/// `sqrt(e / s'')`. The root is bracketed by `[a, m]` or `[m, b]` when `g` changes sign
-/// there; otherwise (a maximum between an end node and its neighbour, or none) a coarse
-/// golden-section search on `s` finds the maximum and the bracket is widened around it from
-/// the search's last bracket; with no sign change at all (`s` monotone up to an end) the
-/// search's result is returned.
+/// side) by Illinois, to `tol`. Well conditioned: `g` crosses zero with slope `2 h s''`, so
+/// an error `e` in `s` moves the root by about `e / (h s'')`, where a search on `s` itself
+/// moves by `sqrt(e / s'')`.
+///
+/// The root is bracketed by `[a, m]` or `[m, b]` when `g` changes sign there. Otherwise (a
+/// maximum between an end node and its neighbour, or none, or a rate not defined
+/// everywhere) golden-section search on the difference quotient `fd` of the stiffness finds
+/// the maximum, and the root of `g` is bracketed around it by widening from `h`; where `g`
+/// changes sign nowhere near it (`s` monotone up to an end, or the branch not followed
+/// there), the search's result stands.
 fn rate_peak(
     s: &dyn Fn(f64) -> crate::Result<f64>,
+    fd: &dyn Fn(f64) -> crate::Result<f64>,
     (a, m, b): (f64, f64, f64),
     h: f64,
     tol: f64,
@@ -251,14 +252,10 @@ fn rate_peak(
         let v = s(d + h)? - s(d - h)?;
         Ok((!v.is_nan()).then_some(v))
     };
-    let rising = |v: Option<f64>| v.is_some_and(|x| x > 0.0 && x.is_finite());
-    let falling = |v: Option<f64>| v.is_some_and(|x| x <= 0.0 && x.is_finite());
+    let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
     let root = |lo: f64, hi: f64| -> crate::Result<Option<f64>> {
-        let (glo, ghi) = (g(lo)?, g(hi)?);
-        match (glo, ghi) {
-            (Some(x), Some(y)) if rising(glo) && falling(ghi) => {
-                Ok(Some(illinois(&g, lo, hi, x, y, tol)?))
-            }
+        match (finite(g(lo)?), finite(g(hi)?)) {
+            (Some(x), Some(y)) if x > 0.0 && y <= 0.0 => Ok(Some(illinois(&g, lo, hi, x, y, tol)?)),
             _ => Ok(None),
         }
     };
@@ -269,12 +266,10 @@ fn rate_peak(
             }
         }
     }
-    let coarse = GOLDEN_COARSE * (b - a);
-    let dg = golden_max(s, a, b, coarse)?;
-    let mut w = coarse;
+    let dg = golden_max(fd, a, b, tol)?;
+    let mut w = h;
     while w <= b - a {
-        let (lo, hi) = ((dg - w).max(a), (dg + w).min(b));
-        if let Some(d) = root(lo, hi)? {
+        if let Some(d) = root((dg - w).max(a), (dg + w).min(b))? {
             return Ok(d);
         }
         w *= 2.0;
@@ -306,7 +301,7 @@ fn event_at(
 /// Limit points and quasi-buckling events of one stable branch segment, located on the
 /// continuous branch `eval` (`nodes`: its sampled states, `d` increasing, all on the branch).
 /// `index` of the events is left 0 (set by the caller). `w` is the window `quasi_window *
-/// sum L`, `h` the step of the central difference whose root is the knee, `margin` the
+/// sum L`, `h` the step of the differences that locate a knee ([`rate_peak`]), `margin` the
 /// distance from the segment's ends within which a maximum is no knee, `tol` the location
 /// tolerance.
 ///
@@ -350,6 +345,17 @@ pub(crate) fn segment_events(
     }
     // knees: local maxima of the fall rate (from the second-order sensitivity)
     let rate = |d: f64| -> crate::Result<f64> { Ok(at(d)?.map_or(f64::NAN, |p| p.s)) };
+    // its difference quotient on the branch, one-sided within `h` of the segment's ends
+    let quotient = |d: f64| -> crate::Result<f64> {
+        let (a, b) = ((d - h).max(lo), (d + h).min(hi));
+        if b - a < h {
+            return Ok(f64::NAN);
+        }
+        match (kof(b)?, kof(a)?) {
+            (Some(kp), Some(km)) => Ok(-(kp - km) / (b - a)),
+            _ => Ok(f64::NAN),
+        }
+    };
     let s: Vec<f64> = nodes.iter().map(|p| p.s).collect();
     let mut knees: Vec<f64> = Vec::new();
     for i in 0..m {
@@ -376,12 +382,11 @@ pub(crate) fn segment_events(
         if kb.is_nan() || ka.is_nan() || kb < 0.5 * ratio * ka {
             continue;
         }
-        let rate_or_low = |x: f64| -> crate::Result<f64> {
-            let v = rate(x)?;
-            Ok(if v.is_finite() { v } else { f64::NEG_INFINITY })
-        };
+        let or_low = |v: f64| if v.is_finite() { v } else { f64::NEG_INFINITY };
+        let rate_or_low = |x: f64| -> crate::Result<f64> { Ok(or_low(rate(x)?)) };
+        let quotient_or_low = |x: f64| -> crate::Result<f64> { Ok(or_low(quotient(x)?)) };
         let (ba, bb) = (nodes[i.saturating_sub(1)].d, nodes[(i + 1).min(m - 1)].d);
-        let dstar = rate_peak(&rate_or_low, (ba, d, bb), h, tol)?;
+        let dstar = rate_peak(&rate_or_low, &quotient_or_low, (ba, d, bb), h, tol)?;
         if dstar - lo <= margin || hi - dstar <= margin {
             continue;
         }
@@ -401,8 +406,8 @@ pub(crate) fn segment_events(
 }
 
 /// The state `(q, F)` at `d` as a branch point: its tangent and tangent stiffness.
-pub(crate) fn branch_point<K: Kernels>(
-    kern: &K,
+pub(crate) fn branch_point(
+    kern: Kernels,
     chain: &Chain,
     d: f64,
     (q, f): (Vec<f64>, nalgebra::Vector2<f64>),
@@ -415,8 +420,8 @@ pub(crate) fn branch_point<K: Kernels>(
 /// The stable branch through the sampled `nodes` (non-straight), evaluated at `d` (fixed
 /// `dy`) by continuation from the nearest node; `None` where it cannot be followed or is not
 /// a strict minimum there.
-fn eval_branch<K: Kernels>(
-    kern: &K,
+fn eval_branch(
+    kern: Kernels,
     chain: &Chain,
     nodes: &[BranchPoint],
     d: f64,
@@ -445,14 +450,13 @@ fn eval_branch<K: Kernels>(
 /// `(segment, state)` in order (a jump or the bifurcation starts a new segment; straight
 /// states, whose stiffness is infinite, are skipped), located on the continuous branches by
 /// [`segment_events`]; `index` is the first sample of `dxs` at or after the event.
-pub(crate) fn branch_events<K: Kernels>(
-    kern: &K,
+pub(crate) fn branch_events(
+    kern: Kernels,
     chain: &Chain,
     nodes: &[(usize, BranchPoint)],
-    dxs: &[f64],
-    dy: f64,
-    opts: &CurveOptions,
+    sweep: Sweep<'_>,
 ) -> crate::Result<Vec<Event>> {
+    let Sweep { dxs, dy, opts } = sweep;
     let sum_l = chain.total_length();
     let mut out = Vec::new();
     for seg in nodes.chunk_by(|a, b| a.0 == b.0) {

@@ -11,15 +11,16 @@ use nalgebra::Vector2;
 use rayon::prelude::*;
 
 use super::continuation::{trace, TRACE_HMAX, TRACE_HMIN};
-use super::curve::{curve_stiffness, CurveOptions, Row};
+use super::curve::{curve_stiffness, CurveOptions, Followed, Row, Sweep};
 use super::events::{branch_events, illinois_bracket, jump_kind, BranchPoint, Event};
 use super::grid::{finish, resolve_grid, solve_equilibria};
-use super::kernels::{max_abs_diff, Kernels, State};
+use super::kernels::{Kernels, State};
 use super::straight::{bifurcation_event, is_straight_chain, lowest_mode, STRAIGHT};
 use super::target;
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 use crate::kinematics::energy;
+use crate::norms::max_abs_diff;
 use crate::shape::equilibrium_label;
 
 /// Continuation from one sample reaches the next sample's minimum when the angles agree to
@@ -39,8 +40,8 @@ pub(crate) fn with_token<R>(token: &Option<crate::cancel::Token>, f: impl FnOnce
 
 /// The branch through `(q, F)` at `d0`, followed by continuation to `d1` (fixed `dy`);
 /// `None` where it cannot be followed (it ends at a fold before `d1`).
-fn follow_to<K: Kernels>(
-    kern: &K,
+fn follow_to(
+    kern: Kernels,
     chain: &Chain,
     (q, f): (&[f64], Vector2<f64>),
     d0: f64,
@@ -54,8 +55,8 @@ fn follow_to<K: Kernels>(
 }
 
 /// The tangent stiffness of the state `(q, F)` of a curve.
-fn stiffness_of<K: Kernels>(
-    kern: &K,
+fn stiffness_of(
+    kern: Kernels,
     chain: &Chain,
     q: &[f64],
     f: Vector2<f64>,
@@ -75,8 +76,8 @@ fn stiffness_of<K: Kernels>(
 /// `SWITCH_TOL sum L`. `None` when the samples do not bracket a switch (then the event stays
 /// at the sample).
 #[allow(clippy::too_many_arguments)]
-fn locate_switch<K: Kernels>(
-    kern: &K,
+fn locate_switch(
+    kern: Kernels,
     chain: &Chain,
     p: &Row,
     r: &Row,
@@ -171,8 +172,8 @@ fn global_minima(chain: &Chain, dxs: &[f64], dy: f64, opts: &CurveOptions) -> Re
 
 /// The event between the samples `i - 1` and `i` of the global curve, if any: the straight
 /// chain's bifurcation, or a switch of the global minimum to another branch.
-fn switch_between<K: Kernels>(
-    kern: &K,
+fn switch_between(
+    kern: Kernels,
     chain: &Chain,
     rows: &[Row],
     dxs: &[f64],
@@ -218,15 +219,9 @@ fn switch_between<K: Kernels>(
     }))
 }
 
-/// The `global` curve of the sweep `dxs` at fixed `dy` (validated by the caller): its rows
-/// and events (unsorted).
-pub(crate) fn follow_global<K: Kernels>(
-    kern: &K,
-    chain: &Chain,
-    dxs: &[f64],
-    dy: f64,
-    opts: &CurveOptions,
-) -> Result<(Vec<Row>, Vec<Event>)> {
+/// The `global` curve of the sweep: its rows and events (unsorted).
+pub(crate) fn follow_global(kern: Kernels, chain: &Chain, sweep: Sweep<'_>) -> Followed {
+    let Sweep { dxs, dy, opts } = sweep;
     let rows = global_minima(chain, dxs, dy, opts)?;
     let token = crate::cancel::current();
     let jumps: Vec<Result<Option<Event>>> = (1..rows.len())
@@ -260,6 +255,6 @@ pub(crate) fn follow_global<K: Kernels>(
             seg += 1;
         }
     }
-    events.extend(branch_events(kern, chain, &nodes, dxs, dy, opts)?);
+    events.extend(branch_events(kern, chain, &nodes, sweep)?);
     Ok((rows, events))
 }

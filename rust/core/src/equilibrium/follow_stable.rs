@@ -22,7 +22,7 @@
 use nalgebra::Vector2;
 
 use super::continuation::{correct, predict, Prediction};
-use super::curve::{curve_stiffness, CurveOptions, Row};
+use super::curve::{curve_stiffness, CurveOptions, Followed, Row, Sweep};
 use super::events::{branch_events, jump_kind, BranchPoint, Event};
 use super::grid::{resolve_grid, solve_equilibria, GridOptions};
 use super::kernels::{Kernels, State, Tangent, DESCENT_ITERATIONS};
@@ -34,6 +34,7 @@ use crate::buckling::Mode;
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 use crate::kinematics::energy;
+use crate::norms::max_entry;
 use crate::shape::equilibrium_label;
 
 /// The end of a stable branch is located to this (times `sum L`).
@@ -88,7 +89,7 @@ impl Here {
         }
     }
 
-    fn tangent<K: Kernels>(&mut self, kern: &K, chain: &Chain) -> Result<Option<&Tangent>> {
+    fn tangent(&mut self, kern: Kernels, chain: &Chain) -> Result<Option<&Tangent>> {
         if self.tangent.is_none() {
             self.tangent = Some(kern.tangent(chain, &self.q, self.f)?);
         }
@@ -96,19 +97,14 @@ impl Here {
     }
 
     /// The tangent prediction over the target step `dt`.
-    fn predict<K: Kernels>(
-        &mut self,
-        kern: &K,
-        chain: &Chain,
-        dt: Vector2<f64>,
-    ) -> Result<Prediction> {
+    fn predict(&mut self, kern: Kernels, chain: &Chain, dt: Vector2<f64>) -> Result<Prediction> {
         self.tangent(kern, chain)?;
         let tangent = self.tangent.as_ref().and_then(Option::as_ref);
         Ok(predict(tangent, &self.q, self.f, dt))
     }
 
     /// Label and tangent stiffness, and the state as a branch point.
-    fn examine<K: Kernels>(&mut self, kern: &K, chain: &Chain) -> Result<(String, BranchPoint)> {
+    fn examine(&mut self, kern: Kernels, chain: &Chain) -> Result<(String, BranchPoint)> {
         let label = equilibrium_label(chain.lengths(), &self.q);
         let k = curve_stiffness(&label, self.tangent(kern, chain)?);
         let tangent = self.tangent.clone().flatten();
@@ -122,7 +118,7 @@ impl Here {
 fn pick_lowest(chain: &Chain, results: Vec<State>) -> Option<State> {
     let en: Vec<f64> = results.iter().map(|(q, _)| energy(chain, q)).collect();
     let emin = en.iter().fold(f64::INFINITY, |a, &b| a.min(b));
-    let kmax = chain.stiffness().iter().fold(0.0f64, |a, &b| a.max(b));
+    let kmax = max_entry(chain.stiffness());
     let tie = emin + TWIN_TIE * kmax.max(1e-300);
     let mut best: Option<State> = None;
     for (r, e) in results.into_iter().zip(en) {
@@ -136,8 +132,8 @@ fn pick_lowest(chain: &Chain, results: Vec<State>) -> Option<State> {
     best
 }
 
-struct Stable<'a, K: Kernels> {
-    kern: &'a K,
+struct Stable<'a> {
+    kern: Kernels,
     chain: &'a Chain,
     opts: CurveOptions,
     st: Here,
@@ -150,7 +146,7 @@ struct Stable<'a, K: Kernels> {
     seg: usize,
 }
 
-impl<K: Kernels> Stable<'_, K> {
+impl Stable<'_> {
     fn is_straight(&self, s: &Here) -> bool {
         self.straight0 && is_straight_state(self.chain, &s.q)
     }
@@ -337,15 +333,9 @@ impl<K: Kernels> Stable<'_, K> {
     }
 }
 
-/// The `stable` curve of the sweep `dxs` at fixed `dy` (validated by the caller): its rows
-/// and events (unsorted).
-pub(crate) fn follow_stable<K: Kernels>(
-    kern: &K,
-    chain: &Chain,
-    dxs: &[f64],
-    dy: f64,
-    opts: &CurveOptions,
-) -> Result<(Vec<Row>, Vec<Event>)> {
+/// The `stable` curve of the sweep: its rows and events (unsorted).
+pub(crate) fn follow_stable(kern: Kernels, chain: &Chain, sweep: Sweep<'_>) -> Followed {
+    let Sweep { dxs, dy, opts } = sweep;
     let mut s = Stable {
         kern,
         chain,
@@ -375,6 +365,6 @@ pub(crate) fn follow_stable<K: Kernels>(
         s.nodes.push((s.seg, node));
     }
     let mut events = s.events;
-    events.extend(branch_events(kern, chain, &s.nodes, dxs, dy, opts)?);
+    events.extend(branch_events(kern, chain, &s.nodes, sweep)?);
     Ok((rows, events))
 }

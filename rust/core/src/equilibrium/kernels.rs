@@ -2,14 +2,15 @@
 //! `k (q - q0) = J^T F`, `tip(q) = target` (docs/theory.md §3), behind one interface so that
 //! the curve followers are written once:
 //!
-//! - [`Bordered`]: O(n) per call. In absolute link angles the KKT matrix is a tridiagonal
-//!   matrix bordered by the two rows of the tip Jacobian; Newton steps and sensitivities are
-//!   two tridiagonal solves and a 2 x 2 Schur complement, the inertia of the reduced Hessian
-//!   follows from the pivot signs (Sylvester, Haynsworth). See [`super::bordered`].
-//! - [`Dense`]: O(n^3) per call: LU of the `(n + 2)^2` KKT matrix, eigen-decomposition and
-//!   Cholesky of the reduced Hessian `Z^T H Z` on an orthonormal null basis `Z` of `J`
-//!   ([`super::kkt`], [`super::reduced`], [`super::descent`]). Kept as the independent check
-//!   of the O(n) kernels.
+//! - [`Kernels::Bordered`]: O(n) per call. In absolute link angles the KKT matrix is a
+//!   tridiagonal matrix bordered by the two rows of the tip Jacobian; Newton steps and
+//!   sensitivities are two tridiagonal solves and a 2 x 2 Schur complement, the inertia of the
+//!   reduced Hessian follows from the pivot signs (Sylvester, Haynsworth). See
+//!   [`super::bordered`].
+//! - [`Kernels::Dense`]: O(n^3) per call: LU of the `(n + 2)^2` KKT matrix,
+//!   eigen-decomposition and Cholesky of the reduced Hessian `Z^T H Z` on an orthonormal null
+//!   basis `Z` of `J` ([`super::kkt`], [`super::reduced`], [`super::descent`]). Kept as the
+//!   independent check of the O(n) kernels.
 //!
 //! Both answer the same questions with the same tolerances ([`super::kkt::KKT_TOL`] for
 //! converged residuals, [`super::reduced::INERTIA_TOL`] for the inertia), so a curve followed
@@ -27,18 +28,6 @@ pub(crate) const DESCENT_ITERATIONS: usize = 400;
 /// An equilibrium `(q, F)`.
 pub(crate) type State = (Vec<f64>, Vector2<f64>);
 
-/// `max_i |v_i|` (0 for an empty slice; NaN entries are skipped, as `f64::max` does).
-pub(crate) fn max_abs(v: &[f64]) -> f64 {
-    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
-}
-
-/// `max_i |a_i - b_i|`.
-pub(crate) fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-}
-
 /// The tangent of a branch of equilibria: `dq / d target` (one column per tip coordinate)
 /// and `dF / d target` (rows fx, fy; columns x, y), from `M [dq; dF] = [0; I]`.
 #[derive(Debug, Clone)]
@@ -48,172 +37,108 @@ pub(crate) struct Tangent {
 }
 
 impl Tangent {
-    /// The tangent stiffness `d axial_load / d dx = d fx / d x` (axial load `-fx`, `dx = x0 - x`).
+    /// The tangent stiffness `d axial_load / d dx = d fx / d x` (axial load `-fx`,
+    /// `dx = x0 - x`).
     pub fn stiffness(&self) -> f64 {
         self.df[(0, 0)]
     }
 }
 
 /// The KKT kernels of the curve followers (see the module documentation).
-pub(crate) trait Kernels: Sync {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernels {
+    /// O(n) per call: the bordered-tridiagonal system in absolute angles.
+    Bordered,
+    /// O(n^3) per call: LU of the KKT matrix, eigen-decomposition of `Z^T H Z` (the check).
+    Dense,
+}
+
+impl Kernels {
     /// Newton on the KKT system from `(q, F)` towards `target`, at most `maxit` iterations;
     /// `None` unless both residuals fall below [`kkt::KKT_TOL`] (relative).
-    fn newton(
-        &self,
+    pub(crate) fn newton(
+        self,
         chain: &Chain,
         target: Vector2<f64>,
         q: &[f64],
         f: Vector2<f64>,
         maxit: usize,
-    ) -> Result<Option<State>>;
+    ) -> Result<Option<State>> {
+        match self {
+            Kernels::Bordered => bd::newton(chain, target, q, f, maxit),
+            Kernels::Dense => kkt::newton(chain, target, q, f, maxit),
+        }
+    }
 
     /// The tangent at `(q, F)`; `None` where the KKT matrix is singular.
-    fn tangent(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<Option<Tangent>>;
-
-    /// Strict minimum under displacement control: every eigenvalue of the reduced Hessian
-    /// above `INERTIA_TOL * tscale`.
-    fn is_min(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<bool>;
-
-    /// Kind, lowest eigenvalue of the reduced Hessian and the unit direction (relative
-    /// angles) of its eigenvector (zeros when there is no free motion).
-    fn classify(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<(Kind, f64, Vec<f64>)>;
-
-    /// Solves `M [dq; dF] = [r; g]` with the KKT Jacobian `M` at `(q, F)`; `None` when `M` is
-    /// singular.
-    fn kkt_solve(
-        &self,
+    pub(crate) fn tangent(
+        self,
         chain: &Chain,
         q: &[f64],
         f: Vector2<f64>,
-        r: &[f64],
-        g: Vector2<f64>,
-    ) -> Result<Option<State>>;
+    ) -> Result<Option<Tangent>> {
+        let sens = match self {
+            Kernels::Bordered => bd::sensitivities(chain, q, f)?,
+            Kernels::Dense => kkt::sensitivities(chain, q, f)?,
+        };
+        Ok(sens.map(|(dq, df)| Tangent { dq, df }))
+    }
+
+    /// Strict minimum under displacement control: every eigenvalue of the reduced Hessian
+    /// above `INERTIA_TOL * tscale`.
+    pub(crate) fn is_min(self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<bool> {
+        match self {
+            Kernels::Bordered => bd::is_min(chain, q, f),
+            Kernels::Dense => reduced::is_min(chain, q, f),
+        }
+    }
+
+    /// Kind, lowest eigenvalue of the reduced Hessian and the unit direction (relative
+    /// angles) of its eigenvector (zeros when there is no free motion).
+    pub(crate) fn classify(
+        self,
+        chain: &Chain,
+        q: &[f64],
+        f: Vector2<f64>,
+    ) -> Result<(Kind, f64, Vec<f64>)> {
+        match self {
+            Kernels::Bordered => bd::classify(chain, q, f),
+            Kernels::Dense => reduced::classify(chain, q, f),
+        }
+    }
+
+    /// The strain energy minimised on `tip(q) = target` from `q`: a strict minimum or `None`.
+    pub(crate) fn constrained_min(
+        self,
+        chain: &Chain,
+        t: Vector2<f64>,
+        q: &[f64],
+        maxit: usize,
+    ) -> Result<Option<State>> {
+        match self {
+            Kernels::Bordered => bd::constrained_min(chain, t, q, maxit),
+            Kernels::Dense => descent::constrained_min(chain, t, q, maxit),
+        }
+    }
 
     /// The fall rate of the tangent stiffness along the branch at fixed `dy`,
     /// `s = -d k_t / d dx = d^2 fx / d x^2`, from the second-order sensitivity
     /// `M u'' = -D^2 R[u', u']` ([`kkt::second_variation`]) with `u' = (dq, dF) / d x` the
     /// tangent's first column. NaN where `M` is singular.
-    fn fall_rate(&self, chain: &Chain, q: &[f64], f: Vector2<f64>, t: &Tangent) -> Result<f64> {
+    pub(crate) fn fall_rate(
+        self,
+        chain: &Chain,
+        q: &[f64],
+        f: Vector2<f64>,
+        t: &Tangent,
+    ) -> Result<f64> {
         let b = Vector2::new(t.df[(0, 0)], t.df[(1, 0)]);
-        let (w, wt) = kkt::second_variation(chain, q, f, &t.dq[0], b)?;
-        Ok(self
-            .kkt_solve(chain, q, f, &w, wt)?
-            .map_or(f64::NAN, |(_, d2f)| -d2f.x))
-    }
-
-    /// The strain energy minimised on `tip(q) = target` from `q`: a strict minimum or `None`.
-    fn constrained_min(
-        &self,
-        chain: &Chain,
-        target: Vector2<f64>,
-        q: &[f64],
-        maxit: usize,
-    ) -> Result<Option<State>>;
-}
-
-/// The O(n) bordered-tridiagonal kernels.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Bordered;
-
-/// The dense kernels (the check of [`Bordered`]).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Dense;
-
-impl Kernels for Bordered {
-    fn newton(
-        &self,
-        chain: &Chain,
-        target: Vector2<f64>,
-        q: &[f64],
-        f: Vector2<f64>,
-        maxit: usize,
-    ) -> Result<Option<State>> {
-        bd::newton(chain, target, q, f, maxit)
-    }
-
-    fn tangent(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<Option<Tangent>> {
-        Ok(bd::sensitivities(chain, q, f)?.map(|(dq, df)| Tangent { dq, df }))
-    }
-
-    fn is_min(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<bool> {
-        bd::is_min(chain, q, f)
-    }
-
-    fn classify(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<(Kind, f64, Vec<f64>)> {
-        bd::classify(chain, q, f)
-    }
-
-    fn kkt_solve(
-        &self,
-        chain: &Chain,
-        q: &[f64],
-        f: Vector2<f64>,
-        r: &[f64],
-        g: Vector2<f64>,
-    ) -> Result<Option<State>> {
-        bd::kkt_solve(chain, q, f, r, g)
-    }
-
-    fn constrained_min(
-        &self,
-        chain: &Chain,
-        target: Vector2<f64>,
-        q: &[f64],
-        maxit: usize,
-    ) -> Result<Option<State>> {
-        bd::constrained_min(chain, target, q, maxit)
-    }
-}
-
-impl Kernels for Dense {
-    fn newton(
-        &self,
-        chain: &Chain,
-        target: Vector2<f64>,
-        q: &[f64],
-        f: Vector2<f64>,
-        maxit: usize,
-    ) -> Result<Option<State>> {
-        kkt::newton(chain, target, q, f, maxit)
-    }
-
-    fn tangent(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<Option<Tangent>> {
-        Ok(kkt::sensitivities(chain, q, f)?.map(|(dq, df)| Tangent {
-            dq: [
-                dq.column(0).iter().copied().collect(),
-                dq.column(1).iter().copied().collect(),
-            ],
-            df,
-        }))
-    }
-
-    fn is_min(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<bool> {
-        reduced::is_min(chain, q, f)
-    }
-
-    fn classify(&self, chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<(Kind, f64, Vec<f64>)> {
-        reduced::classify(chain, q, f)
-    }
-
-    fn kkt_solve(
-        &self,
-        chain: &Chain,
-        q: &[f64],
-        f: Vector2<f64>,
-        r: &[f64],
-        g: Vector2<f64>,
-    ) -> Result<Option<State>> {
-        kkt::kkt_solve(chain, q, f, r, g)
-    }
-
-    fn constrained_min(
-        &self,
-        chain: &Chain,
-        target: Vector2<f64>,
-        q: &[f64],
-        maxit: usize,
-    ) -> Result<Option<State>> {
-        descent::constrained_min(chain, target, q, maxit)
+        let (w, wt) = kkt::second_variation(chain, (q, f), (&t.dq[0], b))?;
+        let d2 = match self {
+            Kernels::Bordered => bd::kkt_solve(chain, (q, f), (&w, wt))?,
+            Kernels::Dense => kkt::kkt_solve(chain, (q, f), (&w, wt))?,
+        };
+        Ok(d2.map_or(f64::NAN, |(_, d2f)| -d2f.x))
     }
 }
 
@@ -222,15 +147,14 @@ mod tests {
     use super::*;
     use crate::equilibrium::target;
     use crate::kinematics::{jacobian, tip, torques};
+    use crate::norms::{max_abs, max_abs_diff};
 
-    /// Deterministic pseudo-random numbers in [0, 1) (xorshift).
-    struct Rng(u64);
+    /// Deterministic numbers in [0, 1): the fractional part of a scaled sine of a counter.
+    struct Rng(f64);
     impl Rng {
         fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+            self.0 += 1.0;
+            ((self.0 * 12.9898).sin() * 43758.5453).fract().abs()
         }
     }
 
@@ -260,7 +184,7 @@ mod tests {
 
     #[test]
     fn second_variation_equals_second_differences_of_the_residual() {
-        let mut r = Rng(4242);
+        let mut r = Rng(0.5);
         for t in 0..40 {
             let n = 2 + t % 9;
             let c = random_chain(&mut r, n);
@@ -268,7 +192,7 @@ mod tests {
             let f = Vector2::new(-2.0 * r.next(), r.next() - 0.5);
             let a: Vec<f64> = (0..n).map(|_| r.next() - 0.5).collect();
             let b = Vector2::new(r.next() - 0.5, r.next() - 0.5);
-            let (w, wt) = kkt::second_variation(&c, &q, f, &a, b).unwrap();
+            let (w, wt) = kkt::second_variation(&c, (&q, f), (&a, b)).unwrap();
             let e = 1e-4;
             let at = |s: f64| {
                 let qs: Vec<f64> = q.iter().zip(&a).map(|(x, y)| x + s * y).collect();
@@ -291,7 +215,7 @@ mod tests {
     /// against differences of the KKT stiffness of the branch (Richardson, error `O(h^4)`).
     #[test]
     fn fall_rate_equals_differences_of_the_stiffness_along_the_branch() {
-        let mut r = Rng(99);
+        let mut r = Rng(7.25);
         let mut checked = 0;
         for t in 0..30 {
             let n = 3 + t % 8;
@@ -302,7 +226,7 @@ mod tests {
             let sum_l = c.total_length();
             let q0 = c.initial_angles().to_vec();
             let Some((q, f)) = super::super::continuation::trace(
-                &Dense,
+                Kernels::Dense,
                 &c,
                 &q0,
                 Vector2::zeros(),
@@ -315,23 +239,27 @@ mod tests {
             .unwrap() else {
                 continue;
             };
-            let Some(tan) = Dense.tangent(&c, &q, f).unwrap() else {
+            let Some(tan) = Kernels::Dense.tangent(&c, &q, f).unwrap() else {
                 continue;
             };
-            let sd = Dense.fall_rate(&c, &q, f, &tan).unwrap();
-            let tb = Bordered.tangent(&c, &q, f).unwrap().unwrap();
-            let sb = Bordered.fall_rate(&c, &q, f, &tb).unwrap();
+            let sd = Kernels::Dense.fall_rate(&c, &q, f, &tan).unwrap();
+            let tb = Kernels::Bordered.tangent(&c, &q, f).unwrap().unwrap();
+            let sb = Kernels::Bordered.fall_rate(&c, &q, f, &tb).unwrap();
             assert!(
                 (sd - sb).abs() <= 1e-9 * (1.0 + sd.abs()),
                 "case {t}: {sd} vs {sb}"
             );
             let h = 1e-4 * sum_l;
             let k_at = |dd: f64| {
-                let (qn, fnew) = Dense
+                let (qn, fnew) = Kernels::Dense
                     .newton(&c, target(&c, dd, 0.0), &q, f, 60)
                     .unwrap()
                     .unwrap();
-                Dense.tangent(&c, &qn, fnew).unwrap().unwrap().stiffness()
+                Kernels::Dense
+                    .tangent(&c, &qn, fnew)
+                    .unwrap()
+                    .unwrap()
+                    .stiffness()
             };
             // Richardson on central differences at h and 2h: error O(h^4)
             let cd = |h: f64| -(k_at(d + h) - k_at(d - h)) / (2.0 * h);

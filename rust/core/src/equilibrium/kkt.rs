@@ -180,14 +180,15 @@ pub(crate) fn lsq_force(chain: &Chain, sums: &LinkSums, q: &[f64]) -> Vector2<f6
     }
 }
 
-/// Sensitivities of an equilibrium: `dq / d target` (n x 2) and `dF / d target` (2 x 2).
-/// `None` when the KKT matrix is singular (or numerically so); `Err` when it cannot be
-/// allocated.
+/// Sensitivities of an equilibrium: `dq / d target` (two columns of length n) and
+/// `dF / d target` (2 x 2). `None` when the KKT matrix is singular (or numerically so); `Err`
+/// when it cannot be allocated.
+#[allow(clippy::type_complexity)]
 pub(crate) fn sensitivities(
     chain: &Chain,
     q: &[f64],
     f: Vector2<f64>,
-) -> Result<Option<(DMatrix<f64>, Matrix2<f64>)>> {
+) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>)>> {
     let n = chain.n();
     let m = kkt_matrix(chain, q, f)?;
     let lu = m.clone().lu();
@@ -210,9 +211,9 @@ pub(crate) fn sensitivities(
     if !x.iter().all(|v| v.is_finite()) {
         return Ok(None);
     }
-    let dq = x.rows(0, n).into_owned();
+    let column = |c: usize| x.column(c).rows(0, n).iter().copied().collect();
     let df = Matrix2::new(x[(n, 0)], x[(n, 1)], x[(n + 1, 0)], x[(n + 1, 1)]);
-    Ok(Some((dq, df)))
+    Ok(Some(([column(0), column(1)], df)))
 }
 
 /// `dF / d tip` at `(q, F)`, NaN where the KKT matrix is singular.
@@ -237,10 +238,8 @@ pub fn tip_stiffness(chain: &Chain, q: &[f64], fx: f64, fy: f64) -> Result<Matri
 /// when singular); `None` when there is no finite solution.
 pub(crate) fn kkt_solve(
     chain: &Chain,
-    q: &[f64],
-    f: Vector2<f64>,
-    r: &[f64],
-    g: Vector2<f64>,
+    (q, f): (&[f64], Vector2<f64>),
+    (r, g): (&[f64], Vector2<f64>),
 ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
     let n = chain.n();
     let m = kkt_matrix(chain, q, f)?;
@@ -268,10 +267,8 @@ pub(crate) fn kkt_solve(
 /// Along a branch `R(u(t), t) = 0` with `u' = M^-1 [0; e]`, `M u'' = -D^2 R[u', u']`.
 pub(crate) fn second_variation(
     chain: &Chain,
-    q: &[f64],
-    f: Vector2<f64>,
-    a: &[f64],
-    b: Vector2<f64>,
+    (q, f): (&[f64], Vector2<f64>),
+    (a, b): (&[f64], Vector2<f64>),
 ) -> Result<(Vec<f64>, Vector2<f64>)> {
     let n = chain.n();
     let mut w = crate::alloc::try_filled("the second variation of the KKT residual", n, n, 0.0)?;
@@ -312,6 +309,15 @@ pub(crate) fn trace(
     hmax: f64,
     hmin: f64,
 ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
-    let dense = super::kernels::Dense;
-    super::continuation::trace(&dense, chain, q, f, None, t0, t1, hmax, hmin)
+    super::continuation::trace(
+        super::kernels::Kernels::Dense,
+        chain,
+        q,
+        f,
+        None,
+        t0,
+        t1,
+        hmax,
+        hmin,
+    )
 }

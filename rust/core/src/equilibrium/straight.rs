@@ -87,8 +87,8 @@ pub(crate) fn seed(chain: &Chain, m: &Mode, sg: f64, d: f64) -> (Vec<f64>, Vecto
 /// The post-buckling branch on side `sg` at the deflections `ds` (increasing, `> 0`, at fixed
 /// `dy = 0`): Newton from the seed at the first, continuation to the others. `None` where
 /// the branch cannot be reached.
-pub(crate) fn branch_at<K: Kernels>(
-    kern: &K,
+pub(crate) fn branch_at(
+    kern: Kernels,
     chain: &Chain,
     m: &Mode,
     sg: f64,
@@ -131,7 +131,7 @@ const SLOPE_STEP: f64 = 2.5e-4;
 /// `O(h^3)`). Two links `L, L` with `k = [0, k]`: `k / (3 L^2)`, from eq. 1-3.
 /// Rotated (`alpha != 0`): the oblique push makes the bifurcation asymmetric, the load moves
 /// like `sqrt(dx)` and the slope diverges: `±inf` by the sign of `P(h) - P_c cos alpha`.
-pub(crate) fn initial_slope<K: Kernels>(kern: &K, chain: &Chain, m: &Mode, sg: f64) -> Result<f64> {
+pub(crate) fn initial_slope(kern: Kernels, chain: &Chain, m: &Mode, sg: f64) -> Result<f64> {
     let sum_l = chain.total_length();
     let h = SLOPE_STEP * sum_l;
     let Some(pts) = branch_at(kern, chain, m, sg, &[h, 2.0 * h, 4.0 * h])? else {
@@ -163,8 +163,8 @@ pub(crate) fn initial_slope<K: Kernels>(kern: &K, chain: &Chain, m: &Mode, sg: f
 /// from the seed (`d > 0`). At `d <= 0` the seed is the straight shape itself, so the state
 /// stays straight. Returns the state and the side taken, `None` when neither side gives a
 /// stable state.
-pub(crate) fn leave<K: Kernels>(
-    kern: &K,
+pub(crate) fn leave(
+    kern: Kernels,
     chain: &Chain,
     m: &Mode,
     d: f64,
@@ -191,8 +191,8 @@ pub(crate) fn leave<K: Kernels>(
 /// The bifurcation event of a straight chain leaving its straight shape on side `sg` into
 /// the state `after`, recorded at the curve point `index`: at dx = 0,
 /// `axial_load = P_c cos alpha`, `stiffness_after` the initial post-buckling slope.
-pub(crate) fn bifurcation_event<K: Kernels>(
-    kern: &K,
+pub(crate) fn bifurcation_event(
+    kern: Kernels,
     chain: &Chain,
     m: &Mode,
     sg: f64,

@@ -23,20 +23,16 @@ pub(crate) fn check_dx_values(dxs: &[f64]) -> Result<()> {
     if dxs.is_empty() {
         return Err(Error::invalid("dx_values", None, "must not be empty"));
     }
+    let at = |i: usize, why: String| Err(Error::invalid("dx_values", Some(i), why));
     for (i, &d) in dxs.iter().enumerate() {
         if !d.is_finite() {
-            return Err(Error::invalid(
-                "dx_values",
-                Some(i),
-                format!("must be finite, got {d}"),
-            ));
+            return at(i, format!("must be finite, got {d}"));
         }
         if i > 0 && d <= dxs[i - 1] {
-            return Err(Error::invalid(
-                "dx_values",
-                Some(i),
+            return at(
+                i,
                 format!("must be strictly increasing, got {d} after {}", dxs[i - 1]),
-            ));
+            );
         }
     }
     Ok(())
