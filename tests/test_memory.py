@@ -100,12 +100,6 @@ DENSE_ABORTS = [
     pytest.param(
         'cs.buckling_modes(cs.Chain.uniform(BIG), method="dense")',
         id="buckling_modes-dense"),
-    pytest.param(
-        "cs.force_deflection(cs.Chain.uniform(BIG), [0.0, 0.1])",
-        id="force_deflection"),
-    pytest.param(
-        "cs.force_deflection_curves(np.ones((1, BIG)), np.ones((1, BIG)), None, [0.0, 0.1])",
-        id="force_deflection_curves"),
 ]
 
 
@@ -130,6 +124,26 @@ def test_tip_stiffness_and_force_control_run_in_o_n_at_huge_n():
     # unit-spring joints, tip compliance sum_i k_i^-1 (sum_{j>=i} L_j)^2 = sum_m m^2
     compliance = sum(float(m) ** 2 for m in range(1, BIG + 1))
     assert dy == pytest.approx(1e-16 * compliance, rel=1e-6)
+
+
+def test_curves_run_in_o_n_at_huge_n():
+    # stable curves follow the O(n) bordered kernels: the straight chain bifurcates at the
+    # critical force and the batch gives the single call's numbers
+    r = run("", body="""
+        c = cs.Chain.uniform(BIG)
+        a = cs.force_deflection(c, [0.0, 0.1])
+        b = cs.force_deflection_curves(np.ones((1, BIG)), np.ones((1, BIG)), None, [0.0, 0.1])
+        print(a.events[0].kind, a.events[0].axial_load, cs.critical_force(c),
+              a.axial_load[1], b[0].axial_load[1])
+        print("ALIVE")
+    """)
+    assert r.returncode == 0 and MARKER in r.stdout, r.stderr[-600:]
+    kind, *loads = r.stdout.split()[:5]
+    p_event, p_c, p_single, p_batch = map(float, loads)
+    assert kind == "bifurcation" and p_event == pytest.approx(p_c, rel=1e-12)
+    assert p_single == p_batch
+    # end shortening 0.1 of a column 10^5 long: the load has barely left the critical one
+    assert p_c < p_single < p_c * (1 + 1e-5)
 
 
 def test_all_modes_of_a_huge_chain_is_an_error_up_front():

@@ -57,6 +57,8 @@ pub struct Links {
     pub s: Vec<f64>,
     pub sx: Vec<f64>,
     pub sy: Vec<f64>,
+    /// `J J^T` of the relative-angle Jacobian: `(sum Sy^2, -sum Sy Sx, sum Sx^2)`.
+    jjt: (f64, f64, f64),
 }
 
 impl Links {
@@ -64,20 +66,31 @@ impl Links {
         let n = lengths.len();
         let (mut c, mut s) = (zeros(n)?, zeros(n)?);
         let (mut sx, mut sy) = (zeros(n)?, zeros(n)?);
+        // the absolute angles, in sx until the suffix sums overwrite them
         let mut th = 0.0;
-        for j in 0..n {
-            th += q[j];
-            c[j] = lengths[j] * th.cos();
-            s[j] = lengths[j] * th.sin();
+        for (t, &qj) in sx.iter_mut().zip(q) {
+            th += qj;
+            *t = th;
         }
+        super::sincos::projections(lengths, &sx, &mut c, &mut s);
         let (mut ax, mut ay) = (0.0, 0.0);
+        let (mut aa, mut ab, mut bb) = (0.0, 0.0, 0.0);
         for j in (0..n).rev() {
             ax += c[j];
             ay += s[j];
             sx[j] = ax;
             sy[j] = ay;
+            aa += ay * ay;
+            ab -= ay * ax;
+            bb += ax * ax;
         }
-        Ok(Links { c, s, sx, sy })
+        Ok(Links {
+            c,
+            s,
+            sx,
+            sy,
+            jjt: (aa, ab, bb),
+        })
     }
     pub fn tip(&self) -> Vector2<f64> {
         Vector2::new(self.sx[0], self.sy[0])
@@ -85,13 +98,7 @@ impl Links {
     /// Rank of the relative-angle Jacobian `[[-Sy], [Sx]]`, decided against `1e-10 sum L` on
     /// its singular values (the same rule as the dense null basis).
     fn rank(&self, sum_l: f64) -> usize {
-        let (mut aa, mut ab, mut bb) = (0.0, 0.0, 0.0);
-        for i in 0..self.sx.len() {
-            let (a, b) = (-self.sy[i], self.sx[i]);
-            aa += a * a;
-            ab += a * b;
-            bb += b * b;
-        }
+        let (aa, ab, bb) = self.jjt;
         let disc = (0.25 * (aa - bb) * (aa - bb) + ab * ab).sqrt();
         let l1 = 0.5 * (aa + bb) + disc;
         let l2 = ((aa * bb - ab * ab) / l1.max(1e-300)).max(0.0);
@@ -163,6 +170,75 @@ pub(crate) struct Bordered {
     rank: usize,
 }
 
+/// Number of positive eigenvalues of the symmetric 2 x 2 Schur complement `S` (those below
+/// `1e-13 max |S|` count as zero; a negative determinant with a Jacobian of rank 2: one).
+fn positive_eigenvalues(s: &Matrix2<f64>, rank: usize) -> usize {
+    let big = s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let tr = s[(0, 0)] + s[(1, 1)];
+    let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
+    let disc = (0.25 * (s[(0, 0)] - s[(1, 1)]).powi(2) + s[(0, 1)] * s[(1, 0)])
+        .max(0.0)
+        .sqrt();
+    let (l1, l2) = (0.5 * tr + disc, 0.5 * tr - disc);
+    let zero = 1e-13 * big;
+    if det < 0.0 && rank == 2 {
+        1
+    } else {
+        (l1 > zero) as usize + (l2 > zero) as usize
+    }
+}
+
+/// [`Bordered::reduced_negative`] in one pass and no storage, where no pivot needs
+/// replacing: the pivots `p_j` of `T - sigma G`, the forward substitution
+/// `z = L^-1 [a b]` of the Jacobian's columns and the Schur complement
+/// `S = J T^-1 J^T = z^T D^-1 z`. `None` where the guarded factorization would replace a
+/// pivot (the caller then factors in full).
+fn reduced_negative_unguarded(
+    chain: &Chain,
+    lk: &Links,
+    f: Vector2<f64>,
+    sigma: f64,
+) -> Option<usize> {
+    let n = chain.n();
+    let k = chain.stiffness();
+    let last = n.saturating_sub(1);
+    let (mut lp, mut ep) = (0.0f64, 0.0f64);
+    let (mut za, mut zb) = (0.0f64, 0.0f64);
+    let (mut saa, mut sab, mut sbb) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut neg, mut scale, mut min_row) = (0usize, 0.0f64, f64::INFINITY);
+    for j in 0..n {
+        let inner = j < last;
+        let kn = if inner { k[j + 1] } else { 0.0 };
+        let gjj = if inner { 2.0 } else { 1.0 };
+        let d = k[j] + kn + f.x * lk.c[j] + f.y * lk.s[j] - sigma * gjj;
+        let en = if inner { -kn + sigma } else { 0.0 };
+        scale = scale.max(d.abs()).max(en.abs());
+        let p = d - ep * lp;
+        let row = d.abs() + ep.abs() + en.abs();
+        min_row = min_row.min(row);
+        let rel = if inner { 1e-4 } else { 1e-13 };
+        if !(p.abs() >= rel * row) {
+            return None;
+        }
+        neg += (p < 0.0) as usize;
+        let ip = 1.0 / p;
+        za = -lk.s[j] - lp * za;
+        zb = lk.c[j] - lp * zb;
+        saa += za * za * ip;
+        sab += za * zb * ip;
+        sbb += zb * zb * ip;
+        lp = en * ip;
+        ep = en;
+    }
+    // the guarded factorization floors each row at 1e-14 of the largest entry
+    if !(min_row >= 1e-14 * scale.max(1e-300)) {
+        return None;
+    }
+    let rank = lk.rank(chain.total_length());
+    let s = Matrix2::new(saa, sab, sab, sbb);
+    Some((neg + positive_eigenvalues(&s, rank)).saturating_sub(rank))
+}
+
 /// Most replaced pivots handled exactly (each is a passive joint or a pivot through zero;
 /// a non-singular KKT matrix has at most two in exact arithmetic).
 const MAX_FIXES: usize = 16;
@@ -172,67 +248,88 @@ impl Bordered {
     pub fn new(chain: &Chain, lk: &Links, f: Vector2<f64>, sigma: f64) -> Result<Bordered> {
         let n = chain.n();
         let k = chain.stiffness();
-        let mut d = zeros(n)?;
-        let mut e = zeros(n.saturating_sub(1))?;
+        let last = n.saturating_sub(1);
+        let (mut d, mut e) = (zeros(n)?, zeros(last)?);
+        let (mut a, mut b) = (zeros(n)?, zeros(n)?);
+        let mut scale = 0.0f64;
         for j in 0..n {
-            let kn = if j + 1 < n { k[j + 1] } else { 0.0 };
-            let gjj = if j + 1 < n { 2.0 } else { 1.0 };
+            let inner = j < last;
+            let kn = if inner { k[j + 1] } else { 0.0 };
+            let gjj = if inner { 2.0 } else { 1.0 };
             d[j] = k[j] + kn + f.x * lk.c[j] + f.y * lk.s[j] - sigma * gjj;
-            if j + 1 < n {
+            scale = scale.max(d[j].abs());
+            if inner {
                 e[j] = -kn + sigma;
+                scale = scale.max(e[j].abs());
             }
+            a[j] = -lk.s[j];
+            b[j] = lk.c[j];
         }
-        let scale = d
-            .iter()
-            .chain(e.iter())
-            .fold(0.0f64, |m, v| m.max(v.abs()))
-            .max(1e-300);
-        let mut piv = zeros(n)?;
-        let mut l = zeros(n.saturating_sub(1))?;
+        let scale = scale.max(1e-300);
+        // the guarded LDL^T of T and, in the same pass, the forward substitution of the two
+        // columns of J^T: z_j = r_j - l_{j-1} z_{j-1}
+        let (mut piv, mut l) = (zeros(n)?, zeros(last)?);
+        let (mut ya, mut yb) = (zeros(n)?, zeros(n)?);
         let mut fixes = Vec::new();
         let mut neg_t = 0;
+        let (mut za, mut zb) = (0.0, 0.0);
         for j in 0..n {
-            let mut p = d[j];
-            if j > 0 {
-                p -= e[j - 1] * l[j - 1];
-            }
-            let row = (d[j].abs()
-                + if j > 0 { e[j - 1].abs() } else { 0.0 }
-                + if j + 1 < n { e[j].abs() } else { 0.0 })
-            .max(1e-14 * scale);
+            let (lp, ep) = if j > 0 {
+                (l[j - 1], e[j - 1])
+            } else {
+                (0.0, 0.0)
+            };
+            let en = if j < last { e[j] } else { 0.0 };
+            let mut p = d[j] - ep * lp;
+            let row = (d[j].abs() + ep.abs() + en.abs()).max(1e-14 * scale);
             // an inner pivot below 1e-4 of its row would amplify round-off in the pivots
             // after it: replace it by a pivot of the row's size and undo the change exactly
             // (Woodbury) below. The last pivot feeds no other: only a zero one is replaced.
-            let rel = if j + 1 < n { 1e-4 } else { 1e-13 };
+            let rel = if j < last { 1e-4 } else { 1e-13 };
             if !(p.abs() >= rel * row) {
                 let pn = if p < 0.0 { -row } else { row };
                 fixes.push((j, pn - if p.is_finite() { p } else { 0.0 }));
                 p = pn;
             }
-            if p < 0.0 {
-                neg_t += 1;
+            neg_t += (p < 0.0) as usize;
+            let ip = 1.0 / p;
+            piv[j] = ip;
+            if j < last {
+                l[j] = en * ip;
             }
-            piv[j] = 1.0 / p;
-            if j + 1 < n {
-                l[j] = e[j] / p;
-            }
+            za = a[j] - lp * za;
+            zb = b[j] - lp * zb;
+            ya[j] = za;
+            yb[j] = zb;
         }
-        let mut a = zeros(n)?;
-        for j in 0..n {
-            a[j] = -lk.s[j];
+        // back substitution x_j = z_j / p_j - l_j x_{j+1} of both columns, and the Schur
+        // complement S = J T^-1 J^T
+        let (mut xa, mut xb) = (0.0, 0.0);
+        let (mut s_aa, mut s_ab, mut s_ba, mut s_bb) = (0.0, 0.0, 0.0, 0.0);
+        for j in (0..n).rev() {
+            let lj = if j < last { l[j] } else { 0.0 };
+            xa = ya[j] * piv[j] - lj * xa;
+            xb = yb[j] * piv[j] - lj * xb;
+            ya[j] = xa;
+            yb[j] = xb;
+            s_aa += a[j] * xa;
+            s_ab += a[j] * xb;
+            s_ba += b[j] * xa;
+            s_bb += b[j] * xb;
         }
-        let b = lk.c.clone();
+        let sm = Matrix2::new(s_aa, s_ab, s_ba, s_bb);
+        let sm = 0.5 * (sm + sm.transpose());
         let mut m = Bordered {
             d,
             e,
             ipiv: piv,
             l,
-            ya: Vec::new(),
-            yb: Vec::new(),
+            ya,
+            yb,
             a,
             b,
-            s: Matrix2::zeros(),
-            s_inv: None,
+            s: sm,
+            s_inv: sm.try_inverse().filter(|i| i.iter().all(|v| v.is_finite())),
             fixes,
             w: Vec::new(),
             cap: None,
@@ -241,19 +338,6 @@ impl Bordered {
             neg_t,
             rank: lk.rank(chain.total_length()),
         };
-        m.ya = m.tri_solve(&m.a)?;
-        m.yb = m.tri_solve(&m.b)?;
-        let dot = |u: &[f64], v: &[f64]| u.iter().zip(v).map(|(x, y)| x * y).sum::<f64>();
-        m.s = Matrix2::new(
-            dot(&m.a, &m.ya),
-            dot(&m.a, &m.yb),
-            dot(&m.b, &m.ya),
-            dot(&m.b, &m.yb),
-        );
-        m.s = 0.5 * (m.s + m.s.transpose());
-        m.s_inv =
-            m.s.try_inverse()
-                .filter(|i| i.iter().all(|v| v.is_finite()));
         let r = m.fixes.len();
         if r > 0 && r <= MAX_FIXES {
             let mut w = Vec::with_capacity(r);
@@ -352,6 +436,30 @@ impl Bordered {
         Ok(Some((x, nu)))
     }
 
+    /// The sensitivities `M [dtheta; nu] = [0; e_k]` without a tridiagonal solve (no replaced
+    /// pivots): `nu = -S^-1 e_k`, `dtheta = Y S^-1 e_k` with `Y = T^-1 J^T`; returned as
+    /// `dq = D dtheta` and `dF = -nu`.
+    #[allow(clippy::type_complexity)]
+    fn unit_tip_response(&self) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>)>> {
+        let Some(si) = self.s_inv else {
+            return Ok(None);
+        };
+        let n = self.ya.len();
+        let (mut dx, mut dy) = (zeros(n)?, zeros(n)?);
+        let (mut px, mut py) = (0.0, 0.0);
+        for j in 0..n {
+            // column k of Y S^-1: ya S^-1[0, k] + yb S^-1[1, k]
+            let tx = self.ya[j] * si[(0, 0)] + self.yb[j] * si[(1, 0)];
+            let ty = self.ya[j] * si[(0, 1)] + self.yb[j] * si[(1, 1)];
+            dx[j] = tx - px;
+            dy[j] = ty - py;
+            px = tx;
+            py = ty;
+        }
+        let ok = dx.iter().chain(&dy).all(|v| v.is_finite());
+        Ok(ok.then_some(([dx, dy], si)))
+    }
+
     /// Residual `[r - T x - J^T nu; g - J x]` with the true `T`.
     fn residual(
         &self,
@@ -404,21 +512,8 @@ impl Bordered {
     /// `neg(M) - rank` with `neg(M) = neg(T_eps) + pos(S_eps) + neg(C) - neg(D)`
     /// (Haynsworth on `M_eps` and on `[[M_eps, U], [U^T, D^-1]]`).
     pub fn reduced_negative(&self) -> usize {
-        let s = &self.s;
-        let big = s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let tr = s[(0, 0)] + s[(1, 1)];
-        let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
-        let disc = (0.25 * (s[(0, 0)] - s[(1, 1)]).powi(2) + s[(0, 1)] * s[(1, 0)])
-            .max(0.0)
-            .sqrt();
-        let (l1, l2) = (0.5 * tr + disc, 0.5 * tr - disc);
-        let zero = 1e-13 * big;
-        let pos = if det < 0.0 && self.rank == 2 {
-            1
-        } else {
-            (l1 > zero) as usize + (l2 > zero) as usize
-        };
-        (self.neg_t + pos + self.cap_neg).saturating_sub(self.rank + self.d_neg)
+        (self.neg_t + positive_eigenvalues(&self.s, self.rank) + self.cap_neg)
+            .saturating_sub(self.rank + self.d_neg)
     }
 
     /// Solves `T x = r` (force control) by Woodbury on the replaced pivots.
@@ -496,9 +591,23 @@ pub fn newton(
     f: Vector2<f64>,
     maxit: usize,
 ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+    Ok(newton_links(chain, target, q, f, maxit)?.map(|(q, f, _)| (q, f)))
+}
+
+/// [`newton`], with the link projections at the converged state.
+#[allow(clippy::type_complexity)]
+pub(crate) fn newton_links(
+    chain: &Chain,
+    target: Vector2<f64>,
+    q: &[f64],
+    f: Vector2<f64>,
+    maxit: usize,
+) -> Result<Option<(Vec<f64>, Vector2<f64>, Links)>> {
     let sum_l = chain.total_length();
     let mut q = q.to_vec();
     let mut f = f;
+    // the factor of the last full step and the relative residual it was made at
+    let mut held: Option<(Bordered, f64)> = None;
     for it in 0..=maxit {
         crate::cancel::check()?;
         let lk = Links::new(chain.lengths(), &q)?;
@@ -506,17 +615,27 @@ pub fn newton(
         let et = lk.tip() - target;
         let ts = tscale(chain, f) + 1e-300;
         if norm(&rq) <= KKT_TOL * ts && et.norm() <= KKT_TOL * sum_l {
-            return Ok(Some((q, f)));
+            return Ok(Some((q, f, lk)));
         }
         if it == maxit || !(q.iter().all(|v| v.is_finite()) && f.x.is_finite() && f.y.is_finite()) {
             return Ok(None);
         }
-        let m = Bordered::new(chain, &lk, f, 0.0)?;
+        let res = (norm(&rq) / ts).max(et.norm() / sum_l.max(1e-300));
+        // one chord step with the last full step's factor once Newton is in its quadratic
+        // regime (that step cut the residual by CHORD_AFTER): its error is the product of
+        // the last two steps', as small as a full step's
+        let (m, fresh) = match held.take() {
+            Some((m, r0)) if res <= CHORD_AFTER * r0 => (m, false),
+            _ => (Bordered::new(chain, &lk, f, 0.0)?, true),
+        };
         let mut rt = to_theta_gradient(&rq)?;
         rt.iter_mut().for_each(|v| *v = -*v);
         let Some((dth, nu)) = m.solve(&rt, -et)? else {
             return Ok(None);
         };
+        if fresh {
+            held = Some((m, res));
+        }
         let mut dq = to_q(&dth)?;
         let mut df = -nu;
         let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -533,6 +652,10 @@ pub fn newton(
     Ok(None)
 }
 
+/// A full Newton step that cuts the relative residual by this factor or more marks the
+/// quadratic regime, where one chord step with its factor follows.
+const CHORD_AFTER: f64 = 1e-3;
+
 /// Sensitivities of an equilibrium: `dq / d target` (two columns of length n) and
 /// `dF / d target` (rows fx, fy; columns x, y), from `M [dtheta; nu] = [0; e_k]`,
 /// `dF = -nu`. `None` when `M` is singular.
@@ -543,8 +666,16 @@ pub fn sensitivities(
     f: Vector2<f64>,
 ) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>)>> {
     let lk = Links::new(chain.lengths(), q)?;
-    let m = Bordered::new(chain, &lk, f, 0.0)?;
-    let z = zeros(q.len())?;
+    tangent_of(&Bordered::new(chain, &lk, f, 0.0)?, q.len())
+}
+
+/// The sensitivities from the factor `m` (`n` links).
+#[allow(clippy::type_complexity)]
+fn tangent_of(m: &Bordered, n: usize) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>)>> {
+    if m.fixes.is_empty() {
+        return m.unit_tip_response();
+    }
+    let z = zeros(n)?;
     let Some((t0, n0)) = m.solve(&z, Vector2::new(1.0, 0.0))? else {
         return Ok(None);
     };
@@ -561,15 +692,52 @@ pub fn sensitivities(
 pub fn kkt_solve(
     chain: &Chain,
     (q, f): (&[f64], Vector2<f64>),
-    (r, g): (&[f64], Vector2<f64>),
+    rhs: (&[f64], Vector2<f64>),
 ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
     let lk = Links::new(chain.lengths(), q)?;
-    let m = Bordered::new(chain, &lk, f, 0.0)?;
+    solve_q(&Bordered::new(chain, &lk, f, 0.0)?, rhs)
+}
+
+/// [`kkt_solve`] with the factor `m`.
+fn solve_q(
+    m: &Bordered,
+    (r, g): (&[f64], Vector2<f64>),
+) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
     let rt = to_theta_gradient(r)?;
     let Some((dth, nu)) = m.solve(&rt, g)? else {
         return Ok(None);
     };
     Ok(Some((to_q(&dth)?, -nu)))
+}
+
+/// [`sensitivities`] and the fall rate `s = d^2 fx / d x^2` of the branch (the second-order
+/// sensitivity `M u'' = -D^2 R[u', u']` along the first column, [`super::kkt::second_variation`])
+/// with one factorization; the rate is NaN where its solve fails.
+#[allow(clippy::type_complexity)]
+pub fn sensitivities_and_rate(
+    chain: &Chain,
+    q: &[f64],
+    f: Vector2<f64>,
+) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>, f64)>> {
+    sensitivities_and_rate_at(chain, &Links::new(chain.lengths(), q)?, q, f)
+}
+
+/// [`sensitivities_and_rate`] with the link projections `lk` of `q`.
+#[allow(clippy::type_complexity)]
+pub(crate) fn sensitivities_and_rate_at(
+    chain: &Chain,
+    lk: &Links,
+    q: &[f64],
+    f: Vector2<f64>,
+) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>, f64)>> {
+    let m = Bordered::new(chain, lk, f, 0.0)?;
+    let Some((dq, df)) = tangent_of(&m, q.len())? else {
+        return Ok(None);
+    };
+    let b = Vector2::new(df[(0, 0)], df[(1, 0)]);
+    let (w, wt) = super::kkt::second_variation_of(&lk.c, &lk.s, f, (&dq[0], b))?;
+    let rate = solve_q(&m, (&w, wt))?.map_or(f64::NAN, |(_, d2f)| -d2f.x);
+    Ok(Some((dq, df, rate)))
 }
 
 /// `dF / d tip` at `(q, F)`, NaN where the KKT matrix is singular.
@@ -582,7 +750,10 @@ pub fn kkt_stiffness(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<Matrix
 /// Number of eigenvalues of the reduced Hessian `Z_q^T H_q Z_q` (orthonormal `Z_q` in
 /// relative angles) below `sigma`.
 pub fn count_below(chain: &Chain, lk: &Links, f: Vector2<f64>, sigma: f64) -> Result<usize> {
-    Ok(Bordered::new(chain, lk, f, sigma)?.reduced_negative())
+    match reduced_negative_unguarded(chain, lk, f, sigma) {
+        Some(c) => Ok(c),
+        None => Ok(Bordered::new(chain, lk, f, sigma)?.reduced_negative()),
+    }
 }
 
 /// Strict minimum under displacement control: every eigenvalue of the reduced Hessian
@@ -591,9 +762,16 @@ pub fn is_min(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<bool> {
     if chain.n() == 2 {
         return Ok(true);
     }
-    let lk = Links::new(chain.lengths(), q)?;
+    is_min_at(chain, &Links::new(chain.lengths(), q)?, f)
+}
+
+/// [`is_min`] with the link projections of the angles.
+pub(crate) fn is_min_at(chain: &Chain, lk: &Links, f: Vector2<f64>) -> Result<bool> {
+    if chain.n() == 2 {
+        return Ok(true);
+    }
     let tol = INERTIA_TOL * tscale(chain, f);
-    Ok(count_below(chain, &lk, f, tol)? == 0)
+    Ok(count_below(chain, lk, f, tol)? == 0)
 }
 
 /// Stability index: the number of eigenvalues of the reduced Hessian below `1e-9 tscale`.

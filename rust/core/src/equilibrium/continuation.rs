@@ -41,6 +41,13 @@ pub(crate) struct Prediction {
     pub reach: f64,
 }
 
+impl Prediction {
+    /// The same-branch test of a corrected state `q`.
+    pub fn on_branch(&self, q: &[f64]) -> bool {
+        max_abs_diff(q, &self.q) <= SAME_BRANCH_ABS + SAME_BRANCH_REL * self.reach
+    }
+}
+
 /// The tangent predictor from `(q, F)` over the target step `dt`; without a tangent (a
 /// singular KKT matrix) the state itself, with reach 0.
 pub(crate) fn predict(
@@ -81,7 +88,7 @@ pub(crate) fn correct(
 ) -> Result<Option<State>> {
     Ok(kern
         .newton(chain, target, &p.q, p.f, CORRECTOR_ITERATIONS)?
-        .filter(|(q, _)| max_abs_diff(q, &p.q) <= SAME_BRANCH_ABS + SAME_BRANCH_REL * p.reach))
+        .filter(|(q, _)| p.on_branch(q)))
 }
 
 /// One predictor-corrector step from `(q, F)` at `t0` (with its tangent, when known) to `t1`.

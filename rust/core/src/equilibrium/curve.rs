@@ -120,6 +120,15 @@ pub(crate) struct Sweep<'a> {
     pub dxs: &'a [f64],
     pub dy: f64,
     pub opts: &'a CurveOptions,
+    /// The unloaded tip `tip(q0)`.
+    pub tip0: Vector2<f64>,
+}
+
+impl Sweep<'_> {
+    /// The tip target `tip(q0) + (-d, dy)` of the deflection `(d, dy)` (docs/theory.md §1).
+    pub fn target(&self, d: f64, dy: f64) -> Vector2<f64> {
+        self.tip0 + Vector2::new(-d, dy)
+    }
 }
 
 /// What a follower returns: the followed states and the events (unsorted).
@@ -143,16 +152,17 @@ fn curve_with(
     dy: f64,
     opts: &CurveOptions,
 ) -> Result<Curve> {
+    let p0 = tip(chain, chain.initial_angles());
     let sweep = Sweep {
         dxs: dx_values,
         dy,
         opts,
+        tip0: p0,
     };
     let (rows, mut events) = match follow {
         Follow::Stable => follow_stable(kern, chain, sweep)?,
         Follow::Global => follow_global(kern, chain, sweep)?,
     };
-    let p0 = tip(chain, chain.initial_angles());
     let points: Vec<CurvePoint> = rows
         .into_iter()
         .map(|r| {

@@ -17,7 +17,6 @@
 use super::continuation::trace;
 use super::curve::Sweep;
 use super::kernels::{Kernels, Tangent};
-use super::target;
 use crate::chain::Chain;
 use crate::shape::equilibrium_label;
 
@@ -91,33 +90,26 @@ pub(crate) struct BranchPoint {
 }
 
 impl BranchPoint {
-    /// The state `(q, F)` at `d` with its tangent and stiffness `k`; the fall rate is
-    /// computed where the stiffness is finite (the states the event rules look at).
-    pub fn new(
-        kern: Kernels,
-        chain: &Chain,
+    /// The straight shape at `d`: infinite stiffness, no rate.
+    pub fn straight(
         d: f64,
         (q, f): (Vec<f64>, nalgebra::Vector2<f64>),
         tangent: Option<Tangent>,
-        k: f64,
-    ) -> crate::Result<BranchPoint> {
-        let s = match &tangent {
-            Some(t) if k.is_finite() => kern.fall_rate(chain, &q, f, t)?,
-            _ => f64::NAN,
-        };
-        Ok(BranchPoint {
+    ) -> Self {
+        BranchPoint {
             d,
             q,
             f,
-            k,
-            s,
+            k: f64::INFINITY,
+            s: f64::NAN,
             tangent,
-        })
+        }
     }
 }
 
-/// The continuous stable branch `d -> state` (`None` where it cannot be followed).
-pub(crate) type BranchFn<'a> = dyn Fn(f64) -> crate::Result<Option<BranchPoint>> + 'a;
+/// The continuous stable branch `(d, with_rate) -> state` (`None` where it cannot be
+/// followed); the fall rate is computed only `with_rate`.
+pub(crate) type BranchFn<'a> = dyn Fn(f64, bool) -> crate::Result<Option<BranchPoint>> + 'a;
 
 /// Step of the central difference of the fall rate whose root is a knee, and of the
 /// difference quotient of the stiffness that brackets it where the samples do not (times
@@ -199,18 +191,19 @@ pub(crate) fn illinois_bracket(
     Ok((a, b))
 }
 
-/// Maximum of `s` on `[a, b]` by golden-section search to `tol` in the abscissa.
+/// Maximum of `s` on `[a, b]` by golden-section search: the final bracket, of width `<= tol`,
+/// or the first that lies outside `inside` (below `inside.0` or above `inside.1`).
 fn golden_max(
     s: &dyn Fn(f64) -> crate::Result<f64>,
-    mut a: f64,
-    mut b: f64,
+    (mut a, mut b): (f64, f64),
+    inside: (f64, f64),
     tol: f64,
-) -> crate::Result<f64> {
+) -> crate::Result<(f64, f64)> {
     let r = 0.5 * (5f64.sqrt() - 1.0);
     let mut x1 = b - r * (b - a);
     let mut x2 = a + r * (b - a);
     let (mut f1, mut f2) = (s(x1)?, s(x2)?);
-    while (b - a).abs() > tol {
+    while (b - a).abs() > tol && b > inside.0 && a < inside.1 {
         crate::cancel::check()?;
         if f1 >= f2 {
             b = x2;
@@ -226,7 +219,7 @@ fn golden_max(
             f2 = s(x2)?;
         }
     }
-    Ok(0.5 * (a + b))
+    Ok((a, b))
 }
 
 /// The maximum of the fall rate `s` near its sampled maximum `m` (neighbours `a <= m <= b`):
@@ -240,11 +233,13 @@ fn golden_max(
 /// everywhere) golden-section search on the difference quotient `fd` of the stiffness finds
 /// the maximum, and the root of `g` is bracketed around it by widening from `h`; where `g`
 /// changes sign nowhere near it (`s` monotone up to an end, or the branch not followed
-/// there), the search's result stands.
+/// there), the search's result stands. The search ends as soon as its bracket lies outside
+/// `ends` (within the margin of a segment's end: no knee, as the caller then decides).
 fn rate_peak(
     s: &dyn Fn(f64) -> crate::Result<f64>,
     fd: &dyn Fn(f64) -> crate::Result<f64>,
     (a, m, b): (f64, f64, f64),
+    ends: (f64, f64),
     h: f64,
     tol: f64,
 ) -> crate::Result<f64> {
@@ -266,7 +261,12 @@ fn rate_peak(
             }
         }
     }
-    let dg = golden_max(fd, a, b, tol)?;
+    let (ga, gb) = golden_max(fd, (a, b), ends, tol)?;
+    let dg = 0.5 * (ga + gb);
+    if gb <= ends.0 || ga >= ends.1 {
+        // within the margin of a segment's end: no knee
+        return Ok(dg);
+    }
     let mut w = h;
     while w <= b - a {
         if let Some(d) = root((dg - w).max(a), (dg + w).min(b))? {
@@ -318,7 +318,7 @@ fn event_at(
 ///   length); a fall through zero is a limit point, not a quasi-buckling.
 pub(crate) fn segment_events(
     lengths: &[f64],
-    nodes: &[BranchPoint],
+    nodes: &[&BranchPoint],
     eval: &BranchFn<'_>,
     w: f64,
     ratio: f64,
@@ -331,8 +331,22 @@ pub(crate) fn segment_events(
         return Ok(out);
     }
     let (lo, hi) = (nodes[0].d, nodes[m - 1].d);
-    let at = |d: f64| -> crate::Result<Option<BranchPoint>> { eval(d.clamp(lo, hi)) };
-    let kof = |d: f64| -> crate::Result<Option<f64>> { Ok(at(d)?.map(|p| p.k)) };
+    let at = |d: f64| -> crate::Result<Option<BranchPoint>> { eval(d.clamp(lo, hi), false) };
+    // the searches revisit deflections (the ends of brackets): `(k, s)` once each (NaN rate:
+    // not computed), `None` where the branch is not followed
+    let seen = std::cell::RefCell::new(std::collections::HashMap::new());
+    let numbers = |d: f64, rate: bool| -> crate::Result<Option<(f64, f64)>> {
+        let d = d.clamp(lo, hi);
+        if let Some(&(v, with)) = seen.borrow().get(&d.to_bits()) {
+            if with || !rate {
+                return Ok(v);
+            }
+        }
+        let v = eval(d, rate)?.map(|p| (p.k, p.s));
+        seen.borrow_mut().insert(d.to_bits(), (v, rate));
+        Ok(v)
+    };
+    let kof = |d: f64| -> crate::Result<Option<f64>> { Ok(numbers(d, false)?.map(|v| v.0)) };
     // limit points
     for i in 0..m - 1 {
         let (ka, kb) = (nodes[i].k, nodes[i + 1].k);
@@ -344,7 +358,7 @@ pub(crate) fn segment_events(
         }
     }
     // knees: local maxima of the fall rate (from the second-order sensitivity)
-    let rate = |d: f64| -> crate::Result<f64> { Ok(at(d)?.map_or(f64::NAN, |p| p.s)) };
+    let rate = |d: f64| -> crate::Result<f64> { Ok(numbers(d, true)?.map_or(f64::NAN, |v| v.1)) };
     // its difference quotient on the branch, one-sided within `h` of the segment's ends
     let quotient = |d: f64| -> crate::Result<f64> {
         let (a, b) = ((d - h).max(lo), (d + h).min(hi));
@@ -386,7 +400,8 @@ pub(crate) fn segment_events(
         let rate_or_low = |x: f64| -> crate::Result<f64> { Ok(or_low(rate(x)?)) };
         let quotient_or_low = |x: f64| -> crate::Result<f64> { Ok(or_low(quotient(x)?)) };
         let (ba, bb) = (nodes[i.saturating_sub(1)].d, nodes[(i + 1).min(m - 1)].d);
-        let dstar = rate_peak(&rate_or_low, &quotient_or_low, (ba, d, bb), h, tol)?;
+        let ends = (lo + margin, hi - margin);
+        let dstar = rate_peak(&rate_or_low, &quotient_or_low, (ba, d, bb), ends, h, tol)?;
         if dstar - lo <= margin || hi - dstar <= margin {
             continue;
         }
@@ -405,16 +420,39 @@ pub(crate) fn segment_events(
     Ok(out)
 }
 
-/// The state `(q, F)` at `d` as a branch point: its tangent and tangent stiffness.
+/// The state `(q, F)` at `d` as a branch point: its tangent (computed unless `known`), the
+/// tangent stiffness and, `with_rate`, the fall rate (with the tangent's factorization where
+/// both are computed here).
 pub(crate) fn branch_point(
     kern: Kernels,
     chain: &Chain,
     d: f64,
     (q, f): (Vec<f64>, nalgebra::Vector2<f64>),
+    known: Option<Option<Tangent>>,
+    with_rate: bool,
 ) -> crate::Result<BranchPoint> {
-    let tangent = kern.tangent(chain, &q, f)?;
-    let k = tangent.as_ref().map_or(f64::NAN, Tangent::stiffness);
-    BranchPoint::new(kern, chain, d, (q, f), tangent, k)
+    let (tangent, s) = match known {
+        None if with_rate => match kern.tangent_and_rate(chain, &q, f)? {
+            Some((t, s)) => (Some(t), s),
+            None => (None, f64::NAN),
+        },
+        None => (kern.tangent(chain, &q, f)?, f64::NAN),
+        Some(t) => {
+            let s = match (&t, with_rate) {
+                (Some(t), true) => kern.fall_rate(chain, &q, f, t)?,
+                _ => f64::NAN,
+            };
+            (t, s)
+        }
+    };
+    Ok(BranchPoint {
+        d,
+        k: tangent.as_ref().map_or(f64::NAN, Tangent::stiffness),
+        s,
+        q,
+        f,
+        tangent,
+    })
 }
 
 /// The stable branch through the sampled `nodes` (non-straight), evaluated at `d` (fixed
@@ -423,10 +461,10 @@ pub(crate) fn branch_point(
 fn eval_branch(
     kern: Kernels,
     chain: &Chain,
-    nodes: &[BranchPoint],
+    nodes: &[&BranchPoint],
     d: f64,
-    dy: f64,
-    hmax: f64,
+    sweep: Sweep<'_>,
+    with_rate: bool,
 ) -> crate::Result<Option<BranchPoint>> {
     let Some(start) = nodes
         .iter()
@@ -434,8 +472,12 @@ fn eval_branch(
     else {
         return Ok(None);
     };
-    let (t0, t1) = (target(chain, start.d, dy), target(chain, d, dy));
-    let hmin = super::continuation::TRACE_HMIN * chain.total_length();
+    let (t0, t1) = (sweep.target(start.d, sweep.dy), sweep.target(d, sweep.dy));
+    let sum_l = chain.total_length();
+    let (hmax, hmin) = (
+        sweep.opts.hmax * sum_l,
+        super::continuation::TRACE_HMIN * sum_l,
+    );
     let tangent = start.tangent.as_ref();
     let Some((q, f)) = trace(kern, chain, &start.q, start.f, tangent, t0, t1, hmax, hmin)? else {
         return Ok(None);
@@ -443,7 +485,7 @@ fn eval_branch(
     if !kern.is_min(chain, &q, f)? {
         return Ok(None);
     }
-    Ok(Some(branch_point(kern, chain, d, (q, f))?))
+    Ok(Some(branch_point(kern, chain, d, (q, f), None, with_rate)?))
 }
 
 /// Limit points and quasi-buckling events of the followed stable branches, given as
@@ -456,22 +498,21 @@ pub(crate) fn branch_events(
     nodes: &[(usize, BranchPoint)],
     sweep: Sweep<'_>,
 ) -> crate::Result<Vec<Event>> {
-    let Sweep { dxs, dy, opts } = sweep;
+    let Sweep { dxs, opts, .. } = sweep;
     let sum_l = chain.total_length();
     let mut out = Vec::new();
     for seg in nodes.chunk_by(|a, b| a.0 == b.0) {
-        let mut pts: Vec<BranchPoint> = seg
+        let mut pts: Vec<&BranchPoint> = seg
             .iter()
             .filter(|(_, p)| p.k.is_finite())
-            .map(|(_, p)| p.clone())
+            .map(|(_, p)| p)
             .collect();
         pts.sort_by(|a, b| a.d.total_cmp(&b.d));
         pts.dedup_by(|a, b| (a.d - b.d).abs() <= NODE_MERGE * sum_l);
         if pts.len() < 2 {
             continue;
         }
-        let hmax = opts.hmax * sum_l;
-        let eval = |d: f64| eval_branch(kern, chain, &pts, d, dy, hmax);
+        let eval = |d: f64, rate: bool| eval_branch(kern, chain, &pts, d, sweep, rate);
         out.extend(segment_events(
             chain.lengths(),
             &pts,

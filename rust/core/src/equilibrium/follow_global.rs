@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use super::continuation::{trace, TRACE_HMAX, TRACE_HMIN};
 use super::curve::{curve_stiffness, CurveOptions, Followed, Row, Sweep};
-use super::events::{branch_events, illinois_bracket, jump_kind, BranchPoint, Event};
+use super::events::{branch_events, branch_point, illinois_bracket, jump_kind, BranchPoint, Event};
 use super::grid::{finish, resolve_grid, solve_equilibria};
 use super::kernels::{Kernels, State};
 use super::straight::{bifurcation_event, is_straight_chain, lowest_mode, STRAIGHT};
@@ -221,7 +221,7 @@ fn switch_between(
 
 /// The `global` curve of the sweep: its rows and events (unsorted).
 pub(crate) fn follow_global(kern: Kernels, chain: &Chain, sweep: Sweep<'_>) -> Followed {
-    let Sweep { dxs, dy, opts } = sweep;
+    let Sweep { dxs, dy, opts, .. } = sweep;
     let rows = global_minima(chain, dxs, dy, opts)?;
     let token = crate::cancel::current();
     let jumps: Vec<Result<Option<Event>>> = (1..rows.len())
@@ -247,9 +247,12 @@ pub(crate) fn follow_global(kern: Kernels, chain: &Chain, sweep: Sweep<'_>) -> F
             seg += 1;
         }
         if r.stable {
-            let tangent = kern.tangent(chain, &r.q, r.f)?;
-            let k = curve_stiffness(&r.label, tangent.as_ref());
-            let p = BranchPoint::new(kern, chain, dxs[i], (r.q.clone(), r.f), tangent, k)?;
+            let state = (r.q.clone(), r.f);
+            let p = if r.label == STRAIGHT {
+                BranchPoint::straight(dxs[i], state, None)
+            } else {
+                branch_point(kern, chain, dxs[i], state, None, true)?
+            };
             nodes.push((seg, p));
         } else {
             seg += 1;

@@ -21,15 +21,14 @@
 
 use nalgebra::Vector2;
 
-use super::continuation::{correct, predict, Prediction};
-use super::curve::{curve_stiffness, CurveOptions, Followed, Row, Sweep};
-use super::events::{branch_events, jump_kind, BranchPoint, Event};
+use super::continuation::{predict, Prediction};
+use super::curve::{CurveOptions, Followed, Row, Sweep};
+use super::events::{branch_events, branch_point, jump_kind, BranchPoint, Event};
 use super::grid::{resolve_grid, solve_equilibria, GridOptions};
-use super::kernels::{Kernels, State, Tangent, DESCENT_ITERATIONS};
+use super::kernels::{Kernels, Settled, State, Tangent, DESCENT_ITERATIONS};
 use super::straight::{
-    bifurcation_event, is_straight_chain, is_straight_state, leave, lowest_mode,
+    bifurcation_event, is_straight_chain, is_straight_state, leave, lowest_mode, STRAIGHT,
 };
-use super::target;
 use crate::buckling::Mode;
 use crate::chain::Chain;
 use crate::error::{Error, Result};
@@ -76,6 +75,8 @@ struct Here {
     d: f64,
     dy: f64,
     tangent: Option<Option<Tangent>>,
+    /// The fall rate, where it came with the tangent.
+    rate: Option<f64>,
 }
 
 impl Here {
@@ -86,6 +87,7 @@ impl Here {
             d,
             dy,
             tangent: None,
+            rate: None,
         }
     }
 
@@ -106,9 +108,25 @@ impl Here {
     /// Label and tangent stiffness, and the state as a branch point.
     fn examine(&mut self, kern: Kernels, chain: &Chain) -> Result<(String, BranchPoint)> {
         let label = equilibrium_label(chain.lengths(), &self.q);
-        let k = curve_stiffness(&label, self.tangent(kern, chain)?);
-        let tangent = self.tangent.clone().flatten();
-        let p = BranchPoint::new(kern, chain, self.d, (self.q.clone(), self.f), tangent, k)?;
+        let state = (self.q.clone(), self.f);
+        let p = if label == STRAIGHT {
+            BranchPoint::straight(self.d, state, self.tangent.clone().flatten())
+        } else if let (Some(t), Some(s)) = (&self.tangent, self.rate) {
+            let k = t.as_ref().map_or(f64::NAN, Tangent::stiffness);
+            BranchPoint {
+                d: self.d,
+                q: state.0,
+                f: state.1,
+                k,
+                s,
+                tangent: t.clone(),
+            }
+        } else {
+            branch_point(kern, chain, self.d, state, self.tangent.clone(), true)?
+        };
+        if self.tangent.is_none() && label != STRAIGHT {
+            self.tangent = Some(p.tangent.clone());
+        }
         Ok((label, p))
     }
 }
@@ -136,6 +154,8 @@ struct Stable<'a> {
     kern: Kernels,
     chain: &'a Chain,
     opts: CurveOptions,
+    /// The unloaded tip.
+    tip0: Vector2<f64>,
     st: Here,
     events: Vec<Event>,
     mode1: Option<Mode>,
@@ -147,6 +167,11 @@ struct Stable<'a> {
 }
 
 impl Stable<'_> {
+    /// The tip target of the deflection `(d, dy)`.
+    fn target(&self, d: f64, dy: f64) -> Vector2<f64> {
+        self.tip0 + Vector2::new(-d, dy)
+    }
+
     fn is_straight(&self, s: &Here) -> bool {
         self.straight0 && is_straight_state(self.chain, &s.q)
     }
@@ -156,18 +181,26 @@ impl Stable<'_> {
     /// branch (so that a refusal means the branch goes on unstable).
     fn advance(&mut self, d: f64, dy: f64, on_branch: &mut bool) -> Result<bool> {
         let (kern, c) = (self.kern, self.chain);
-        let (t0, t1) = (target(c, self.st.d, self.st.dy), target(c, d, dy));
+        let (t0, t1) = (self.target(self.st.d, self.st.dy), self.target(d, dy));
         let p = self.st.predict(kern, c, t1 - t0)?;
-        *on_branch = false;
-        let Some((q, f)) = correct(kern, c, t1, &p)? else {
-            return Ok(false);
-        };
-        *on_branch = true;
-        if !kern.is_min(c, &q, f)? {
-            return Ok(false);
+        match kern.settle(c, t1, &p)? {
+            Settled::Lost => {
+                *on_branch = false;
+                Ok(false)
+            }
+            Settled::Unstable => {
+                *on_branch = true;
+                Ok(false)
+            }
+            Settled::Stable(state, tangent) => {
+                *on_branch = true;
+                let mut st = Here::new(state, d, dy);
+                st.rate = Some(tangent.as_ref().map_or(f64::NAN, |t| t.1));
+                st.tangent = Some(tangent.map(|t| t.0));
+                self.st = st;
+                Ok(true)
+            }
         }
-        self.st = Here::new((q, f), d, dy);
-        Ok(true)
     }
 
     /// Bisection on `[st.d, bad]` (fixed `dy`) for the end of the stable branch: the state
@@ -193,7 +226,7 @@ impl Stable<'_> {
     /// documentation); `None` when none is found.
     fn jump(&self, prev: &Here, d: f64, dy: f64) -> Result<Option<Here>> {
         let (kern, c) = (self.kern, self.chain);
-        let tgt = target(c, d, dy);
+        let tgt = self.target(d, dy);
         let (_, _, v) = kern.classify(c, &prev.q, prev.f)?;
         let mut starts = Vec::new();
         if v.iter().any(|&x| x != 0.0) {
@@ -236,7 +269,7 @@ impl Stable<'_> {
             .mode1
             .as_ref()
             .ok_or_else(|| no_conv("no buckling mode of the straight chain".into()))?;
-        let (new, side) = leave(kern, c, m1, d, target(c, d, dy))?
+        let (new, side) = leave(kern, c, m1, d, self.target(d, dy))?
             .ok_or_else(|| no_conv(format!("could not leave the straight shape at dx={d}")))?;
         let new = Here::new(new, d, dy);
         if !self.is_straight(&new) {
@@ -335,11 +368,12 @@ impl Stable<'_> {
 
 /// The `stable` curve of the sweep: its rows and events (unsorted).
 pub(crate) fn follow_stable(kern: Kernels, chain: &Chain, sweep: Sweep<'_>) -> Followed {
-    let Sweep { dxs, dy, opts } = sweep;
+    let Sweep { dxs, dy, opts, .. } = sweep;
     let mut s = Stable {
         kern,
         chain,
         opts: *opts,
+        tip0: sweep.tip0,
         st: Here::new(
             (chain.initial_angles().to_vec(), Vector2::zeros()),
             0.0,

@@ -18,6 +18,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
+use super::continuation::{Prediction, CORRECTOR_ITERATIONS};
 use super::{bordered as bd, descent, kkt, reduced, Kind};
 use crate::chain::Chain;
 use crate::error::Result;
@@ -42,6 +43,17 @@ impl Tangent {
     pub fn stiffness(&self) -> f64 {
         self.df[(0, 0)]
     }
+}
+
+/// A corrected continuation step ([`Kernels::settle`]).
+pub(crate) enum Settled {
+    /// Newton did not converge, or converged off the predicted branch.
+    Lost,
+    /// On the branch, not a strict minimum.
+    Unstable,
+    /// On the branch and a strict minimum, with its tangent and fall rate (`None`: a singular
+    /// KKT matrix).
+    Stable(State, Option<(Tangent, f64)>),
 }
 
 /// The KKT kernels of the curve followers (see the module documentation).
@@ -118,6 +130,63 @@ impl Kernels {
         match self {
             Kernels::Bordered => bd::constrained_min(chain, t, q, maxit),
             Kernels::Dense => descent::constrained_min(chain, t, q, maxit),
+        }
+    }
+
+    /// The corrector of a continuation step and what the follower asks of its result: Newton
+    /// from the prediction `p` towards `target` ([`continuation::correct`]), whether the state
+    /// is a strict minimum, and then its tangent and fall rate. The bordered kernels share the
+    /// link projections of the converged state between the three.
+    pub(crate) fn settle(
+        self,
+        chain: &Chain,
+        target: Vector2<f64>,
+        p: &Prediction,
+    ) -> Result<Settled> {
+        let maxit = CORRECTOR_ITERATIONS;
+        let found = match self {
+            Kernels::Bordered => bd::newton_links(chain, target, &p.q, p.f, maxit)?
+                .map(|(q, f, lk)| ((q, f), Some(lk))),
+            Kernels::Dense => self
+                .newton(chain, target, &p.q, p.f, maxit)?
+                .map(|s| (s, None)),
+        };
+        let Some(((q, f), lk)) = found.filter(|((q, _), _)| p.on_branch(q)) else {
+            return Ok(Settled::Lost);
+        };
+        let min = match &lk {
+            Some(lk) => bd::is_min_at(chain, lk, f)?,
+            None => self.is_min(chain, &q, f)?,
+        };
+        if !min {
+            return Ok(Settled::Unstable);
+        }
+        let tangent = match &lk {
+            Some(lk) => bd::sensitivities_and_rate_at(chain, lk, &q, f)?
+                .map(|(dq, df, rate)| (Tangent { dq, df }, rate)),
+            None => self.tangent_and_rate(chain, &q, f)?,
+        };
+        Ok(Settled::Stable((q, f), tangent))
+    }
+
+    /// The tangent at `(q, F)` and the fall rate of its stiffness ([`Kernels::fall_rate`]),
+    /// with one factorization where the kernels allow.
+    pub(crate) fn tangent_and_rate(
+        self,
+        chain: &Chain,
+        q: &[f64],
+        f: Vector2<f64>,
+    ) -> Result<Option<(Tangent, f64)>> {
+        match self {
+            Kernels::Bordered => Ok(bd::sensitivities_and_rate(chain, q, f)?
+                .map(|(dq, df, rate)| (Tangent { dq, df }, rate))),
+            Kernels::Dense => {
+                let Some(t) = self.tangent(chain, q, f)? else {
+                    return Ok(None);
+                };
+                let rate = self.fall_rate(chain, q, f, &t)?;
+                Ok(Some((t, rate)))
+            }
         }
     }
 

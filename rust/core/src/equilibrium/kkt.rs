@@ -8,7 +8,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 
 use super::tscale;
-use crate::alloc::try_zeros_2d;
+use crate::alloc::{try_filled, try_zeros_2d};
 use crate::chain::Chain;
 use crate::error::Result;
 use crate::kinematics::LinkSums;
@@ -271,31 +271,45 @@ pub(crate) fn second_variation(
     (a, b): (&[f64], Vector2<f64>),
 ) -> Result<(Vec<f64>, Vector2<f64>)> {
     let n = chain.n();
-    let mut w = crate::alloc::try_filled("the second variation of the KKT residual", n, n, 0.0)?;
-    // phi_j and theta_j are prefix sums, the A..E suffix sums: one pass each way
-    let mut terms = crate::alloc::try_filled(
-        "the second variation of the KKT residual",
-        n,
-        n,
-        [0.0f64; 4],
-    )?;
-    let (mut th, mut phi) = (0.0f64, 0.0f64);
+    let what = "the link projections";
+    let (mut c, mut s) = (try_filled(what, n, n, 0.0)?, try_filled(what, n, n, 0.0)?);
+    let mut th = 0.0f64;
     for j in 0..n {
         th += q[j];
-        phi += a[j];
         let (sn, cs) = th.sin_cos();
-        let (cj, sj) = (chain.lengths()[j] * cs, chain.lengths()[j] * sn);
-        terms[j] = [sj * phi * phi, cj * phi * phi, cj * phi, sj * phi];
+        c[j] = chain.lengths()[j] * cs;
+        s[j] = chain.lengths()[j] * sn;
     }
-    let mut acc = [0.0f64; 4];
+    second_variation_of(&c, &s, f, (a, b))
+}
+
+/// [`second_variation`] from the link projections `c_j = L_j cos theta_j`,
+/// `s_j = L_j sin theta_j`.
+pub(crate) fn second_variation_of(
+    c: &[f64],
+    s: &[f64],
+    f: Vector2<f64>,
+    (a, b): (&[f64], Vector2<f64>),
+) -> Result<(Vec<f64>, Vector2<f64>)> {
+    let n = c.len();
+    let mut w = try_filled("the second variation of the KKT residual", n, n, 0.0)?;
+    // phi_j is a prefix sum, A..E suffix sums: phi first, then one backward pass
+    let mut phi = try_filled("the second variation of the KKT residual", n, n, 0.0)?;
+    let mut acc = 0.0f64;
+    for (p, &aj) in phi.iter_mut().zip(a) {
+        acc += aj;
+        *p = acc;
+    }
+    let (mut sa, mut sb, mut sc, mut se) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for i in (0..n).rev() {
-        for (s, t) in acc.iter_mut().zip(terms[i]) {
-            *s += t;
-        }
-        let [aa, bb, cc, ee] = acc;
-        w[i] = -f.x * aa + f.y * bb + 2.0 * b.x * cc + 2.0 * b.y * ee;
+        let (p, cj, sj) = (phi[i], c[i], s[i]);
+        sa += sj * p * p;
+        sb += cj * p * p;
+        sc += cj * p;
+        se += sj * p;
+        w[i] = -f.x * sa + f.y * sb + 2.0 * b.x * sc + 2.0 * b.y * se;
     }
-    Ok((w, Vector2::new(-acc[1], -acc[0])))
+    Ok((w, Vector2::new(-sb, -sa)))
 }
 
 /// Follows the equilibrium `(q, F)` at the target `t0` along the straight target path

@@ -36,6 +36,7 @@ pub mod kernels;
 pub mod kkt;
 pub mod reduced;
 pub mod rows;
+mod sincos;
 pub mod straight;
 pub mod sweep;
 
