@@ -20,17 +20,18 @@ impl<'py, T: Named> FromPyObject<'_, 'py> for Opt<T> {
     type Error = PyErr;
 
     fn extract(obj: Borrowed<'_, 'py, PyAny>) -> PyResult<Self> {
-        let choices = quoted(T::NAMES);
         let arg = T::ARGUMENT;
         if let Ok(s) = obj.cast::<PyString>() {
-            return match s.to_cow()?.parse::<T>() {
-                Ok(v) => Ok(Opt(v)),
-                Err(_) => Err(invalid(format!(
-                    "{arg} must be one of {choices}, got str {}",
-                    repr(&obj.to_owned())
-                ))
-                .into()),
-            };
+            if let Ok(v) = s.to_cow()?.parse::<T>() {
+                return Ok(Opt(v));
+            }
+            // the message is built only for a bad value (a call passes here in ~50 ns)
+            return Err(invalid(format!(
+                "{arg} must be one of {}, got str {}",
+                quoted(T::NAMES),
+                repr(&obj.to_owned())
+            ))
+            .into());
         }
         let kind = obj
             .get_type()
@@ -43,7 +44,11 @@ impl<'py, T: Named> FromPyObject<'_, 'py> for Opt<T> {
         } else {
             ""
         };
-        Err(wrong_type(format!("{arg} must be one of {choices}, got {kind}{hint}")).into())
+        Err(wrong_type(format!(
+            "{arg} must be one of {}, got {kind}{hint}",
+            quoted(T::NAMES)
+        ))
+        .into())
     }
 }
 
