@@ -56,7 +56,7 @@ fn main() {
                     .points
                     .iter()
                     .zip(&b.points)
-                    .fold(0.0f64, |m, (p, q)| m.max((p.f - q.f).norm()));
+                    .fold(0.0f64, |m, (p, q)| m.max((p.force - q.force).norm()));
                 (format!("{td:.3}"), format!("{d:.1e}"))
             } else {
                 ("-".into(), "-".into())

@@ -80,23 +80,6 @@ pub fn quoted(names: &[&str]) -> String {
         .join(", ")
 }
 
-// `Follow` is declared by hand in `equilibrium::curve` (with `parse` / `as_str`); it takes
-// the same trait so the binding parses it like every other option.
-impl std::str::FromStr for crate::equilibrium::Follow {
-    type Err = crate::Error;
-    fn from_str(s: &str) -> crate::Result<Self> {
-        Self::parse(s)
-    }
-}
-
-impl Named for crate::equilibrium::Follow {
-    const ARGUMENT: &'static str = "follow";
-    const NAMES: &'static [&'static str] = &["stable", "global"];
-    fn name(self) -> &'static str {
-        self.as_str()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::Named;

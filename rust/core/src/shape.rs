@@ -152,14 +152,17 @@ pub fn chord_lateral(lengths: &[f64], q: &[f64]) -> Vec<f64> {
     inner.iter().map(|&(px, py)| ux * py - uy * px).collect()
 }
 
-/// Label of an equilibrium shape: `"straight"`, or `U`/`Z`/`ZU` with the side of the first
+/// The label of the straight shape, which the followers also test for (one spelling).
+pub const STRAIGHT: &str = "straight";
+
+/// Label of an equilibrium shape: [`STRAIGHT`], or `U`/`Z`/`ZU` with the side of the first
 /// significant node (`"U+"`, `"Z-"`).
 pub fn equilibrium_label(lengths: &[f64], q: &[f64]) -> String {
     let d = chord_lateral(lengths, q);
     let m = max_abs(&d);
     let total: f64 = lengths.iter().sum();
     if m <= STRAIGHT_REL * total {
-        return "straight".to_string();
+        return STRAIGHT.to_string();
     }
     let side = d
         .iter()

@@ -143,8 +143,8 @@ fn compare(c: &Chain, dxs: &[f64], follow: Follow, dy: f64) -> (Gap, Vec<EventKi
     for (i, (p, s)) in a.points.iter().zip(&b.points).enumerate() {
         assert_eq!(p.label, s.label, "point {i}");
         assert_eq!(p.stable, s.stable, "point {i}");
-        g.q = g.q.max(max_diff(&p.q, &s.q));
-        g.f = g.f.max((p.f - s.f).norm() / fscale);
+        g.q = g.q.max(max_diff(&p.angles, &s.angles));
+        g.f = g.f.max((p.force - s.force).norm() / fscale);
         g.k = g.k.max(stiffness_gap(p.stiffness, s.stiffness));
     }
     let kinds = |v: &[Event]| v.iter().map(|e| (e.kind, e.index)).collect::<Vec<_>>();
@@ -160,8 +160,8 @@ fn compare(c: &Chain, dxs: &[f64], follow: Follow, dy: f64) -> (Gap, Vec<EventKi
         assert_eq!(x.label_after, y.label_after);
         g.event_dx = g.event_dx.max((x.dx - y.dx).abs() / c.total_length());
         let load = (x.axial_load - y.axial_load).abs() / (fscale + x.axial_load.abs());
-        let before = max_diff(&x.q_before, &y.q_before);
-        g.event_q = g.event_q.max(max_diff(&x.q_after, &y.q_after));
+        let before = max_diff(&x.angles_before, &y.angles_before);
+        g.event_q = g.event_q.max(max_diff(&x.angles_after, &y.angles_after));
         g.event_k = g
             .event_k
             .max(stiffness_gap(x.stiffness_after, y.stiffness_after));
@@ -421,10 +421,11 @@ fn force_control_equals_the_dense_solver() {
         let b = bd::equilibrium_under_force(&c, fx, fy, None);
         match (a, b) {
             (Ok(a), Ok(b)) => {
-                let d =
-                    a.q.iter()
-                        .zip(&b.q)
-                        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+                let d = a
+                    .angles
+                    .iter()
+                    .zip(&b.angles)
+                    .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
                 assert!(d <= 1e-10, "case {t}: {d}");
                 assert_eq!(a.kind, b.kind);
                 assert!(

@@ -125,7 +125,7 @@ fn agrees_with_grid(c: &Chain, dg: &Diagram, d: f64) {
     for (q, f, idx) in xs.iter().filter(|(q, _, _)| in_grid_domain(c, q)) {
         let e = eqs
             .iter()
-            .find(|e| same(c, q, *f, &e.q, e.f))
+            .find(|e| same(c, q, *f, &e.angles, e.force))
             .unwrap_or_else(|| {
                 panic!("dx={d}: branch state {q:?} F={f:?} is not found by the grid")
             });
@@ -136,13 +136,14 @@ fn agrees_with_grid(c: &Chain, dg: &Diagram, d: f64) {
         };
         assert!(want, "dx={d}: index {idx} but the grid says {:?}", e.kind);
     }
-    for e in eqs.iter().filter(|e| e.f.x.abs() <= dg.load_max) {
+    for e in eqs.iter().filter(|e| e.force.x.abs() <= dg.load_max) {
         assert!(
-            xs.iter().any(|(q, f, _)| same(c, q, *f, &e.q, e.f)),
+            xs.iter()
+                .any(|(q, f, _)| same(c, q, *f, &e.angles, e.force)),
             "dx={d}: the grid's {} {:?} at load {} is not on the diagram",
             e.label,
             e.kind,
-            -e.f.x
+            -e.force.x
         );
     }
     // no branch crosses twice at the same state

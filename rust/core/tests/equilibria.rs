@@ -43,10 +43,10 @@ fn two_link_straight_bifurcates_at_2k_over_l_then_follows_eq1() {
     for p in &curve.points[1..] {
         let want = eq1(0.0, k, p.dx);
         assert!(
-            (-p.f.x - want).abs() < 1e-9,
+            (-p.force.x - want).abs() < 1e-9,
             "dx {} got {} want {}",
             p.dx,
-            -p.f.x,
+            -p.force.x,
             want
         );
         assert!(p.stable);
@@ -65,10 +65,10 @@ fn two_link_bent_is_smooth_through_zero() {
     for p in &curve.points {
         let want = eq1(alpha, k, p.dx);
         assert!(
-            (-p.f.x - want).abs() < 1e-9,
+            (-p.force.x - want).abs() < 1e-9,
             "dx {} got {} want {}",
             p.dx,
-            -p.f.x,
+            -p.force.x,
             want
         );
         // tangent stiffness = dF/dDelta of eq. 1 (central difference of the closed form)
@@ -78,7 +78,7 @@ fn two_link_bent_is_smooth_through_zero() {
     }
     let g = force_deflection(&c, &dxs, Follow::Global, 0.0, &CurveOptions::default()).unwrap();
     for (a, b) in g.points.iter().zip(&curve.points) {
-        assert!((a.f.x - b.f.x).abs() < 1e-9);
+        assert!((a.force.x - b.force.x).abs() < 1e-9);
     }
 }
 
@@ -121,21 +121,31 @@ fn tip_stiffness_matches_finite_differences_of_equilibria() {
     )
     .unwrap();
     let e = &equilibria(&c, 0.3, 0.05, &GridOptions::default()).unwrap()[0];
-    let k = tip_stiffness(&c, &e.q, e.f.x, e.f.y).unwrap();
+    let k = tip_stiffness(&c, &e.angles, e.force.x, e.force.y).unwrap();
     let h = 1e-6;
     let curve = |dx: f64, dy: f64| {
         let eqs = equilibria(&c, dx, dy, &GridOptions::default()).unwrap();
         eqs.into_iter()
             .min_by(|a, b| {
-                let da: f64 = a.q.iter().zip(&e.q).map(|(x, y)| (x - y).abs()).sum();
-                let db: f64 = b.q.iter().zip(&e.q).map(|(x, y)| (x - y).abs()).sum();
+                let da: f64 = a
+                    .angles
+                    .iter()
+                    .zip(&e.angles)
+                    .map(|(x, y)| (x - y).abs())
+                    .sum();
+                let db: f64 = b
+                    .angles
+                    .iter()
+                    .zip(&e.angles)
+                    .map(|(x, y)| (x - y).abs())
+                    .sum();
                 da.total_cmp(&db)
             })
             .unwrap()
     };
     // target x = x0 - dx, y = y0 + dy
-    let fxp = curve(0.3 - h, 0.05).f;
-    let fxm = curve(0.3 + h, 0.05).f;
+    let fxp = curve(0.3 - h, 0.05).force;
+    let fxm = curve(0.3 + h, 0.05).force;
     let dfdx = (fxp - fxm) / (2.0 * h);
     assert!((dfdx.x - k[(0, 0)]).abs() < 1e-5 * k[(0, 0)].abs().max(1.0));
     assert!((dfdx.y - k[(1, 0)]).abs() < 1e-5 * k[(1, 0)].abs().max(1.0));
@@ -145,12 +155,13 @@ fn tip_stiffness_matches_finite_differences_of_equilibria() {
 fn force_control_recovers_displacement_equilibrium() {
     let c = Chain::new(vec![1.0; 3], vec![1.0; 3], Some(vec![0.3, -0.6, 0.4])).unwrap();
     let e = &equilibria(&c, 0.2, 0.0, &GridOptions::default()).unwrap()[0];
-    let f = equilibrium_under_force(&c, e.f.x, e.f.y, Some(&e.q)).unwrap();
-    let d: f64 =
-        f.q.iter()
-            .zip(&e.q)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+    let f = equilibrium_under_force(&c, e.force.x, e.force.y, Some(&e.angles)).unwrap();
+    let d: f64 = f
+        .angles
+        .iter()
+        .zip(&e.angles)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     assert!(d < 1e-9);
     let z = equilibrium_under_force(&c, 0.0, 0.0, None).unwrap();
     assert_eq!(z.kind, Kind::Min);
@@ -196,7 +207,7 @@ fn bad_input_is_named_and_unreachable_is_typed() {
     assert!(e.to_string().contains("n <= 6"), "{e}");
     let e = force_deflection(&long, &[0.1], Follow::Global, 0.0, &opts).unwrap_err();
     assert!(matches!(e, Error::InvalidInput { .. }));
-    assert!(Follow::parse("best").is_err());
+    assert!("best".parse::<Follow>().is_err());
     let g = GridOptions {
         grid: Some(2),
         span: PI,

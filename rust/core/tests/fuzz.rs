@@ -242,7 +242,7 @@ proptest! {
     fn parsers_and_error_messages_are_total(s in ".{0,12}", bytes in any::<u128>(), n in any::<usize>()) {
         typed_result(&s.parse::<Method>());
         typed_result(&s.parse::<OnInvalid>());
-        typed_result(&Follow::parse(&s));
+        typed_result(&s.parse::<Follow>());
         let e = Error::OutOfMemory { what: "a buffer", n, bytes };
         let needle = format!("{n} links");
         prop_assert!(e.to_string().contains(&needle));
@@ -394,8 +394,8 @@ proptest! {
         typed_result(&r);
         if let Ok(eqs) = r {
             for e in &eqs {
-                prop_assert!(e.q.iter().all(|v| v.is_finite()));
-                prop_assert!(e.f.x.is_finite() && e.f.y.is_finite() && e.energy.is_finite());
+                prop_assert!(e.angles.iter().all(|v| v.is_finite()));
+                prop_assert!(e.force.x.is_finite() && e.force.y.is_finite() && e.energy.is_finite());
             }
         }
     }
@@ -411,7 +411,7 @@ proptest! {
         let r = equilibrium_under_force(&c, fx, fy, start.as_deref());
         typed_result(&r);
         if let Ok(e) = &r {
-            prop_assert!(e.q.iter().all(|v| v.is_finite()));
+            prop_assert!(e.angles.iter().all(|v| v.is_finite()));
         }
         let q = start.unwrap_or_else(|| c.initial_angles().to_vec());
         let k = tip_stiffness(&c, &q, fx, fy);
@@ -482,7 +482,7 @@ proptest! {
         if let Ok(curve) = r {
             prop_assert_eq!(curve.points.len(), dxs.len());
             for p in &curve.points {
-                prop_assert!(p.q.iter().all(|v| v.is_finite()) && p.f.x.is_finite());
+                prop_assert!(p.angles.iter().all(|v| v.is_finite()) && p.force.x.is_finite());
             }
             for e in &curve.events {
                 prop_assert!(e.index < dxs.len());
@@ -527,7 +527,7 @@ proptest! {
         // forces in units of max k / sum L
         let f = Vector2::new(fx, fy) * (kmax / c.total_length());
         if let Ok(e) = equilibrium_under_force(&c, f.x, f.y, None) {
-            let r = torque_residual(&c, &e.q, f);
+            let r = torque_residual(&c, &e.angles, f);
             prop_assert!(r <= 1e-9, "residual {:e}", r);
         }
     }
@@ -539,7 +539,7 @@ proptest! {
         let s = c.total_length();
         if let Ok(eqs) = equilibria(&c, t * s, dy * s, &GridOptions { grid: Some(9), ..GridOptions::default() }) {
             for e in &eqs {
-                let r = torque_residual(&c, &e.q, e.f);
+                let r = torque_residual(&c, &e.angles, e.force);
                 prop_assert!(r <= 1e-9, "residual {:e}", r);
                 prop_assert!((e.dx - t * s).abs() <= 1e-9 * s && (e.dy - dy * s).abs() <= 1e-9 * s);
             }

@@ -42,6 +42,7 @@ use crate::alloc;
 use crate::chain::Chain;
 use crate::error::Result;
 use crate::kinematics::energy;
+use crate::norms::{max_abs, max_entry};
 use crate::shape::equilibrium_label;
 
 const WHAT: &str = "a bordered KKT buffer";
@@ -173,7 +174,7 @@ pub(crate) struct Bordered {
 /// Number of positive eigenvalues of the symmetric 2 x 2 Schur complement `S` (those below
 /// `1e-13 max |S|` count as zero; a negative determinant with a Jacobian of rank 2: one).
 fn positive_eigenvalues(s: &Matrix2<f64>, rank: usize) -> usize {
-    let big = s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let big = max_abs(s.as_slice());
     let tr = s[(0, 0)] + s[(1, 1)];
     let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
     let disc = (0.25 * (s[(0, 0)] - s[(1, 1)]).powi(2) + s[(0, 1)] * s[(1, 0)])
@@ -638,7 +639,7 @@ pub(crate) fn newton_links(
         }
         let mut dq = to_q(&dth)?;
         let mut df = -nu;
-        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let big = max_abs(&dq);
         if big > 0.5 {
             let s = 0.5 / big;
             dq.iter_mut().for_each(|v| *v *= s);
@@ -818,7 +819,7 @@ pub fn classify(chain: &Chain, q: &[f64], f: Vector2<f64>) -> Result<(Kind, f64,
 /// Lowest eigenvalue of the reduced Hessian and its unit eigenvector in relative angles.
 pub(crate) fn lowest_pair(chain: &Chain, lk: &Links, f: Vector2<f64>) -> Result<(f64, Vec<f64>)> {
     let n = chain.n();
-    let kmax = chain.stiffness().iter().fold(0.0f64, |a, &b| a.max(b));
+    let kmax = max_entry(chain.stiffness());
     // |H_q| <= max k + |F| sum_j j L_j
     let wl: f64 = chain
         .lengths()
@@ -890,8 +891,8 @@ pub(crate) fn build(
         dx: p0.x - p.x,
         dy: p.y - p0.y,
         tip_stiffness: ks,
-        q,
-        f,
+        angles: q,
+        force: f,
         kind,
     })
 }
@@ -942,7 +943,7 @@ pub fn equilibrium_under_force(
             break;
         }
         let mut dq = to_q(&dth)?;
-        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let big = max_abs(&dq);
         if big > 1.0 {
             dq.iter_mut().for_each(|v| *v /= big);
         }
@@ -1025,7 +1026,7 @@ pub(crate) fn project(
         for i in 0..n {
             dq[i] = -lk.sy[i] * w.x + lk.sx[i] * w.y;
         }
-        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let big = max_abs(&dq);
         let s = if big > 0.3 { 0.3 / big } else { 1.0 };
         for i in 0..n {
             q[i] -= s * dq[i];
@@ -1115,7 +1116,7 @@ pub(crate) fn constrained_min(
             };
             dq = to_q(&dth)?;
         }
-        let big = dq.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let big = max_abs(&dq);
         if big > 0.3 {
             dq.iter_mut().for_each(|v| *v *= 0.3 / big);
         }

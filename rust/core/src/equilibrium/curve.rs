@@ -21,36 +21,18 @@ use super::kernels::{Kernels, Tangent};
 use super::straight::STRAIGHT;
 use super::sweep::{check_opts, check_sweep};
 use crate::chain::Chain;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::kinematics::{energy, tip};
 
 pub use super::sweep::MIN_SUBSTEP;
 
-/// Which equilibrium a curve follows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Follow {
-    Stable,
-    Global,
-}
-
-impl Follow {
-    /// Parses `"stable"` / `"global"`.
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "stable" => Ok(Follow::Stable),
-            "global" => Ok(Follow::Global),
-            _ => Err(Error::invalid(
-                "follow",
-                None,
-                format!("must be \"stable\" or \"global\", got {s:?}"),
-            )),
-        }
-    }
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Follow::Stable => "stable",
-            Follow::Global => "global",
-        }
+crate::named_options! {
+    /// Which equilibrium a curve follows.
+    pub enum Follow("follow") {
+        /// The stable branch from the unloaded shape, by continuation (any `n`).
+        Stable = "stable",
+        /// The lowest-energy equilibrium of the grid search at each point (`n <= 6`).
+        Global = "global",
     }
 }
 
@@ -86,9 +68,11 @@ impl Default for CurveOptions {
 pub struct CurvePoint {
     pub dx: f64,
     pub dy: f64,
-    pub f: Vector2<f64>,
+    /// Tip force `F = (fx, fy)`.
+    pub force: Vector2<f64>,
     pub energy: f64,
-    pub q: Vec<f64>,
+    /// Joint angles `q`.
+    pub angles: Vec<f64>,
     pub stable: bool,
     pub label: String,
     /// Tangent stiffness `d axial_load / d dx` from the KKT sensitivities (`inf` for a
@@ -170,9 +154,9 @@ fn curve_with(
             CurvePoint {
                 dx: p0.x - p.x,
                 dy: p.y - p0.y,
-                f: r.f,
+                force: r.f,
                 energy: energy(chain, &r.q),
-                q: r.q,
+                angles: r.q,
                 stable: r.stable,
                 label: r.label,
                 stiffness: r.stiffness,

@@ -53,8 +53,8 @@ pub struct Event {
     pub axial_load: f64,
     pub stiffness_before: f64,
     pub stiffness_after: f64,
-    pub q_before: Vec<f64>,
-    pub q_after: Vec<f64>,
+    pub angles_before: Vec<f64>,
+    pub angles_after: Vec<f64>,
     pub label_before: String,
     pub label_after: String,
 }
@@ -291,8 +291,8 @@ fn event_at(
         axial_load: -at.f.x,
         stiffness_before: before.k,
         stiffness_after: after.k,
-        q_before: before.q.clone(),
-        q_after: after.q.clone(),
+        angles_before: before.q.clone(),
+        angles_after: after.q.clone(),
         label_before: equilibrium_label(lengths, &before.q),
         label_after: equilibrium_label(lengths, &after.q),
     }

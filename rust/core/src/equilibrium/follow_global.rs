@@ -122,8 +122,8 @@ fn locate_switch(
         axial_load: -before.1.x,
         stiffness_before: stiffness_of(kern, chain, &before.0, before.1, &lb)?,
         stiffness_after: stiffness_of(kern, chain, &after.0, after.1, &la)?,
-        q_before: before.0,
-        q_after: after.0,
+        angles_before: before.0,
+        angles_after: after.0,
         label_before: lb,
         label_after: la,
     }))
@@ -140,11 +140,8 @@ fn global_minima(chain: &Chain, dxs: &[f64], dy: f64, opts: &CurveOptions) -> Re
                 crate::cancel::check()?;
                 let t = target(chain, d, dy);
                 let eqs = finish(chain, solve_equilibria(chain, t, grid.as_ref())?)?;
-                eqs.into_iter().next().ok_or_else(|| Error::NoConvergence {
-                    method: "grid search",
-                    iterations: 0,
-                    residual: f64::NAN,
-                    hint: format!("no equilibrium found at dx={d}"),
+                eqs.into_iter().next().ok_or_else(|| {
+                    Error::breakdown("grid search", format!("no equilibrium found at dx={d}"))
                 })
             })
         })
@@ -160,8 +157,8 @@ fn global_minima(chain: &Chain, dxs: &[f64], dy: f64, opts: &CurveOptions) -> Re
             };
             let stable = e.stable();
             Ok(Row {
-                q: e.q,
-                f: e.f,
+                q: e.angles,
+                f: e.force,
                 label: e.label,
                 stiffness,
                 stable,
@@ -212,8 +209,8 @@ fn switch_between(
         axial_load: -p.f.x,
         stiffness_before: p.stiffness,
         stiffness_after: r.stiffness,
-        q_before: p.q.clone(),
-        q_after: r.q.clone(),
+        angles_before: p.q.clone(),
+        angles_after: r.q.clone(),
         label_before: p.label.clone(),
         label_after: r.label.clone(),
     }))

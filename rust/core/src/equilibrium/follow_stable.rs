@@ -58,13 +58,9 @@ fn reached_tol(sum_l: f64, d: f64, dy: f64) -> f64 {
     1e-15 * sum_l.max(d.abs()).max(dy.abs())
 }
 
+/// The continuation lost the stable branch (no step size or jump target worked).
 fn no_conv(what: String) -> Error {
-    Error::NoConvergence {
-        method: "stable continuation",
-        iterations: 0,
-        residual: f64::NAN,
-        hint: what,
-    }
+    Error::breakdown("stable continuation", what)
 }
 
 /// A state of the followed branch at `(d, dy)`, with its tangent once it has been asked for.
@@ -317,8 +313,8 @@ impl Stable<'_> {
             axial_load: -prev.f.x,
             stiffness_before: before.k,
             stiffness_after: after.k,
-            q_before: prev.q,
-            q_after: self.st.q.clone(),
+            angles_before: prev.q,
+            angles_after: self.st.q.clone(),
             label_before: lb,
             label_after: la,
         });

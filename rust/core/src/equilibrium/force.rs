@@ -8,6 +8,7 @@ use super::{check_finite, kkt, reduced::hessian_from, tscale, Equilibrium, Kind}
 use crate::chain::Chain;
 use crate::error::{Error, Result};
 use crate::kinematics::LinkSums;
+use crate::norms::max_abs;
 
 const MAXIT: usize = 100;
 
@@ -72,7 +73,7 @@ pub fn equilibrium_under_force_dense(
             break;
         };
         let mut dq: Vec<f64> = step.iter().copied().collect();
-        let big = dq.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let big = max_abs(&dq);
         if big > 1.0 {
             dq.iter_mut().for_each(|v| *v /= big);
         }

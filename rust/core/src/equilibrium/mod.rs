@@ -77,9 +77,9 @@ impl Kind {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Equilibrium {
     /// Joint angles `q` (radians).
-    pub q: Vec<f64>,
-    /// Tip force `(fx, fy)` in the base frame (compression: `fx < 0`).
-    pub f: Vector2<f64>,
+    pub angles: Vec<f64>,
+    /// Tip force `F = (fx, fy)` in the base frame (compression: `fx < 0`).
+    pub force: Vector2<f64>,
     /// Strain energy `1/2 sum k (q - q0)^2`.
     pub energy: f64,
     pub kind: Kind,
@@ -99,7 +99,7 @@ impl Equilibrium {
     }
     /// `-fx`.
     pub fn axial_load(&self) -> f64 {
-        -self.f.x
+        -self.force.x
     }
 
     pub(crate) fn build(
@@ -117,8 +117,8 @@ impl Equilibrium {
             dx: p0.x - p.x,
             dy: p.y - p0.y,
             tip_stiffness: ks,
-            q,
-            f,
+            angles: q,
+            force: f,
             kind,
         })
     }

@@ -27,8 +27,7 @@ use crate::chain::Chain;
 use crate::error::Result;
 use crate::shape::equilibrium_label;
 
-/// The label of the straight shape ([`equilibrium_label`]).
-pub(crate) const STRAIGHT: &str = "straight";
+pub(crate) use crate::shape::STRAIGHT;
 
 /// A state counts as the straight shape `q0` when every angle is within this of `q0` (rad).
 const STRAIGHT_STATE_TOL: f64 = 1e-12;
@@ -206,8 +205,8 @@ pub(crate) fn bifurcation_event(
         axial_load: bifurcation_load(chain, m),
         stiffness_before: f64::INFINITY,
         stiffness_after: initial_slope(kern, chain, m, sg)?,
-        q_before: chain.initial_angles().to_vec(),
-        q_after: after.to_vec(),
+        angles_before: chain.initial_angles().to_vec(),
+        angles_after: after.to_vec(),
         label_before: STRAIGHT.into(),
         label_after: equilibrium_label(chain.lengths(), after),
     })

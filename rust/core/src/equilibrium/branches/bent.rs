@@ -182,8 +182,8 @@ impl Builder<'_> {
             Err(_) => return Ok(Vec::new()),
         };
         eqs.iter()
-            .filter(|e| e.f.x.abs() <= self.win.pmax)
-            .map(|e| self.sys.point(&e.q, e.f, d))
+            .filter(|e| e.force.x.abs() <= self.win.pmax)
+            .map(|e| self.sys.point(&e.angles, e.force, d))
             .collect()
     }
 }

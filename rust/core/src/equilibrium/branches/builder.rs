@@ -4,6 +4,7 @@
 //! the result. Where branches start: [`super::modes`] (straight chains), [`super::bent`] (bent
 //! chains), [`super::switch`] (bifurcation points).
 
+use crate::shape::STRAIGHT;
 use std::collections::VecDeque;
 
 use super::system::{Metric, System, U};
@@ -365,7 +366,7 @@ impl<'a> Builder<'a> {
 /// `"straight"`.
 fn main_label(labels: &[String]) -> String {
     let mut counts: Vec<(&str, usize)> = Vec::new();
-    for l in labels.iter().filter(|l| l.as_str() != "straight") {
+    for l in labels.iter().filter(|l| l.as_str() != STRAIGHT) {
         match counts.iter_mut().find(|(x, _)| *x == l.as_str()) {
             Some(c) => c.1 += 1,
             None => counts.push((l, 1)),
@@ -377,7 +378,7 @@ fn main_label(labels: &[String]) -> String {
             best = Some((l, c));
         }
     }
-    best.map_or_else(|| "straight".to_string(), |(l, _)| l.to_string())
+    best.map_or_else(|| STRAIGHT.to_string(), |(l, _)| l.to_string())
 }
 
 /// `back` reversed, then `fwd` (which starts at `back`'s first point).

@@ -186,7 +186,7 @@ pub(crate) fn finish(
         group.sort_by(|a, b| {
             let ka = a.label.ends_with('-');
             let kb = b.label.ends_with('-');
-            ka.cmp(&kb).then(b.q[0].total_cmp(&a.q[0]))
+            ka.cmp(&kb).then(b.angles[0].total_cmp(&a.angles[0]))
         });
         out.append(group);
     };
