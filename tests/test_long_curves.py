@@ -1,5 +1,9 @@
 """Long chains: the O(n) stable curve against Euler's elastica and against the dense reference.
 
+The elastica's higher modes (unstable branches, which the stable curve does not follow) are
+tested against the same closed form in rust/core/tests/elastica.rs: modes 1 to 3, error ~ 1/n^2,
+stability index m - 1.
+
 A pinned-base chain of n links of length h = l / n with joint stiffness k = EI / h (passive
 base, tip on the guide) is the discretised pinned-pinned column. Its post-buckling load against
 the end shortening tends to the elastica's, in complete elliptic integrals with p = sin(a/2)
@@ -58,15 +62,45 @@ def test_stable_curve_converges_to_the_elastica_like_one_over_n_squared():
     assert errors[-1] < 2e-4
 
 
-@pytest.mark.skip(reason="the public stable follower is still dense, O(n^3) per step (minutes at n = 1000); "
-                         "the O(n) follower that serves this is not public until it locates events")
 def test_thousand_link_curve_is_within_the_discretisation_error_of_the_elastica():
+    # 200 points at n = 1000 on the O(n) kernels (milliseconds; the dense follower took
+    # minutes): the 1/n^2 error of the tests above, about 1e-6 here
     n = 1000
     chain = cs.Chain.uniform(n, length=1.0 / n, stiffness=float(n), passive_base=True)
     dxs = np.linspace(0.0, 0.8, 200)
     c = cs.force_deflection(chain, dxs)
+    assert [e.kind for e in c.events] == ["bifurcation"] and np.all(c.stable)
     want = np.array([elastica_load(d) for d in dxs[1:]])
     assert np.max(np.abs(c.axial_load[1:] / want - 1)) < 5e-6
+
+
+def elastica_load_where_the_ends_meet(ei: float = 1.0, length: float = 1.0) -> float:
+    """Load of the first elastica mode at the end shortening ``length`` (the pinned ends
+    meet): ``E(p) = K(p) / 2``."""
+    m = mpmath.findroot(lambda m: mpmath.ellipe(m) / mpmath.ellipk(m) - 0.5,
+                        (mpmath.mpf("0.5"), mpmath.mpf("0.99")), solver="anderson")
+    return float(4 * mpmath.ellipk(m) ** 2 * ei / length**2)
+
+
+def test_the_stable_elastica_ends_where_the_ends_meet_with_a_buckling():
+    # past an end shortening of the column's length the pinned ends would pass through each
+    # other: the stable branch ends there (the loop turns freely about the passive base),
+    # the curve reports a buckling, and the load there converges to the elastica's like 1/n^2
+    p_meet = elastica_load_where_the_ends_meet()
+    assert p_meet == pytest.approx(21.549087443518, rel=1e-12)
+    dxs = np.linspace(0.0, 1.2, 121)
+    dxs = dxs[np.abs(dxs - 1.0) > 1e-9]  # no sample where the ends touch
+    errors = []
+    for n in (16, 32, 64, 128):
+        chain = cs.Chain.uniform(n, length=1.0 / n, stiffness=float(n), passive_base=True)
+        c = cs.force_deflection(chain, dxs)
+        assert [e.kind for e in c.events] == ["bifurcation", "buckling"]
+        ev = c.events[1]
+        assert ev.dx == pytest.approx(1.0, abs=1e-6) and ev.index == np.searchsorted(dxs, 1.0)
+        errors.append(abs(ev.axial_load / p_meet - 1))
+    ratios = [errors[i] / errors[i + 1] for i in range(len(errors) - 1)]
+    assert all(3.9 < r < 4.1 for r in ratios), (errors, ratios)
+    assert errors[-1] < 1e-4
 
 
 @pytest.mark.parametrize("seed", range(6))

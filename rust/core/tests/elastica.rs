@@ -1,8 +1,9 @@
 //! Long chains follow Euler's elastica, modes 1 to 3: a pinned-base chain of n links with
 //! `k = EI / h` continued by the O(n) bordered Newton from each buckling mode. Load against
 //! end shortening in complete elliptic integrals (by the arithmetic-geometric mean):
-//! `P = 4 m^2 K(p)^2 EI / l^2`, `shortening / l = 2 (1 - E(p) / K(p))`; error ~ 1/n^2. The
-//! stability index along mode m's branch is `m - 1` (its unstable directions).
+//! `P = 4 m^2 K(p)^2 EI / l^2`, `shortening / l = 2 (1 - E(p) / K(p))`; error ~ 1/n^2, up to
+//! a shortening of 0.99 l (at l the ends, and for mode m the nodes of its half-waves, meet).
+//! The stability index along mode m's branch is `m - 1` (its unstable directions).
 
 use chainstiff_core::buckling::{buckling_modes, Method};
 use chainstiff_core::equilibrium::bordered as bd;
@@ -113,7 +114,7 @@ fn modes_one_to_three_converge_to_the_elastica_like_one_over_n_squared() {
     for mode in 1..=3 {
         let mut errs = Vec::new();
         for n in [30usize, 60, 120] {
-            let (e, idx) = branch_error(n, mode, 0.9);
+            let (e, idx) = branch_error(n, mode, 0.99);
             assert_eq!(idx, vec![mode - 1], "n={n} mode {mode}: indices {idx:?}");
             errs.push(e);
         }

@@ -35,10 +35,11 @@
 // `!(x >= y)` is deliberate: it is also true for NaN.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix2, Vector2};
 
-use super::{kkt::KKT_TOL, reduced::INERTIA_TOL, tscale, Equilibrium, Kind};
-use crate::alloc;
+use super::{kkt::KKT_TOL, pool, reduced::INERTIA_TOL, tscale, Equilibrium, Kind};
 use crate::chain::Chain;
 use crate::error::Result;
 use crate::kinematics::energy;
@@ -48,14 +49,32 @@ use crate::shape::equilibrium_label;
 const WHAT: &str = "a bordered KKT buffer";
 
 pub(crate) fn zeros(n: usize) -> Result<Vec<f64>> {
-    alloc::try_filled(WHAT, n, n, 0.0)
+    let mut v = pool::take(WHAT, n)?;
+    v.resize(n, 0.0);
+    Ok(v)
+}
+
+/// `n` values of `values` (exactly `n` of them), in a buffer from [`pool::take`] written
+/// once (no zero fill first).
+fn filled(n: usize, values: impl Iterator<Item = f64>) -> Result<Vec<f64>> {
+    let mut v = pool::take(WHAT, n)?;
+    v.extend(values.take(n));
+    Ok(v)
+}
+
+/// Gives the buffer of a shared vector back to the pool where it is the last owner.
+fn give_shared(v: &mut Arc<Vec<f64>>) {
+    if let Some(v) = Arc::get_mut(v) {
+        pool::give(std::mem::take(v));
+    }
 }
 
 /// Link projections at the angles `q`: `c_j = L_j cos theta_j`, `s_j = L_j sin theta_j` and
 /// the suffix sums `Sx_i = sum_{j>=i} c_j`, `Sy_i = sum_{j>=i} s_j` (relative-angle Jacobian).
 pub struct Links {
-    pub c: Vec<f64>,
-    pub s: Vec<f64>,
+    /// Shared with the factorizations made from these projections (the rows of `J`).
+    pub c: Arc<Vec<f64>>,
+    pub s: Arc<Vec<f64>>,
     pub sx: Vec<f64>,
     pub sy: Vec<f64>,
     /// `J J^T` of the relative-angle Jacobian: `(sum Sy^2, -sum Sy Sx, sum Sx^2)`.
@@ -65,29 +84,39 @@ pub struct Links {
 impl Links {
     pub fn new(lengths: &[f64], q: &[f64]) -> Result<Links> {
         let n = lengths.len();
-        let (mut c, mut s) = (zeros(n)?, zeros(n)?);
-        let (mut sx, mut sy) = (zeros(n)?, zeros(n)?);
         // the absolute angles, in sx until the suffix sums overwrite them
         let mut th = 0.0;
-        for (t, &qj) in sx.iter_mut().zip(q) {
-            th += qj;
-            *t = th;
-        }
+        let mut sx = filled(
+            n,
+            q.iter().map(|&qj| {
+                th += qj;
+                th
+            }),
+        )?;
+        let (mut c, mut s) = (zeros(n)?, zeros(n)?);
         super::sincos::projections(lengths, &sx, &mut c, &mut s);
-        let (mut ax, mut ay) = (0.0, 0.0);
+        // the suffix sums of s, from the end, in place
+        let mut ay = 0.0;
+        let mut sy = filled(
+            n,
+            s.iter().rev().map(|&v| {
+                ay += v;
+                ay
+            }),
+        )?;
+        sy.reverse();
+        let mut ax = 0.0;
         let (mut aa, mut ab, mut bb) = (0.0, 0.0, 0.0);
         for j in (0..n).rev() {
             ax += c[j];
-            ay += s[j];
             sx[j] = ax;
-            sy[j] = ay;
-            aa += ay * ay;
-            ab -= ay * ax;
+            aa += sy[j] * sy[j];
+            ab -= sy[j] * ax;
             bb += ax * ax;
         }
         Ok(Links {
-            c,
-            s,
+            c: Arc::new(c),
+            s: Arc::new(s),
             sx,
             sy,
             jjt: (aa, ab, bb),
@@ -108,37 +137,49 @@ impl Links {
     }
 }
 
+impl Drop for Links {
+    fn drop(&mut self) {
+        give_shared(&mut self.c);
+        give_shared(&mut self.s);
+        pool::give(std::mem::take(&mut self.sx));
+        pool::give(std::mem::take(&mut self.sy));
+    }
+}
+
 /// Spring torques `tau_i = k_i (q_i - q0_i)` and the relative-angle residual
 /// `r_i = tau_i - (-Sy_i fx + Sx_i fy)` (the gradient of the Lagrangian in `q`).
 fn q_residual(chain: &Chain, lk: &Links, q: &[f64], f: Vector2<f64>) -> Result<Vec<f64>> {
     let k = chain.stiffness();
     let q0 = chain.initial_angles();
-    let mut r = zeros(q.len())?;
-    for i in 0..q.len() {
-        r[i] = k[i] * (q[i] - q0[i]) - (-lk.sy[i] * f.x + lk.sx[i] * f.y);
-    }
-    Ok(r)
+    let r = (0..q.len()).map(|i| k[i] * (q[i] - q0[i]) - (-lk.sy[i] * f.x + lk.sx[i] * f.y));
+    filled(q.len(), r)
 }
 
 /// `theta`-gradient from the `q`-gradient: `g_theta_j = g_q_j - g_q_{j+1}` (`q = D theta`).
 fn to_theta_gradient(gq: &[f64]) -> Result<Vec<f64>> {
     let n = gq.len();
-    let mut g = zeros(n)?;
-    for j in 0..n {
-        g[j] = gq[j] - if j + 1 < n { gq[j + 1] } else { 0.0 };
-    }
-    Ok(g)
+    filled(
+        n,
+        (0..n).map(|j| gq[j] - if j + 1 < n { gq[j + 1] } else { 0.0 }),
+    )
 }
 
 /// `q`-increment of a `theta`-increment: `dq_j = dtheta_j - dtheta_{j-1}`.
 pub(crate) fn to_q(dth: &[f64]) -> Result<Vec<f64>> {
-    let mut dq = zeros(dth.len())?;
     let mut prev = 0.0;
-    for (o, &v) in dq.iter_mut().zip(dth) {
-        *o = v - prev;
-        prev = v;
-    }
-    Ok(dq)
+    filled(
+        dth.len(),
+        dth.iter().map(|&v| {
+            let d = v - prev;
+            prev = v;
+            d
+        }),
+    )
+}
+
+/// Every entry finite (no early exit, so that the loop vectorises).
+fn all_finite(v: &[f64]) -> bool {
+    !v.iter().fold(false, |bad, x| bad | !x.is_finite())
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -146,15 +187,17 @@ fn norm(v: &[f64]) -> f64 {
 }
 
 /// The guarded `LDL^T` of `T = K_theta + diag(fx c + fy s) - sigma G` and the bordered solve.
-pub(crate) struct Bordered {
+pub struct Bordered {
+    /// Diagonal and off-diagonal of `T`, kept only where pivots were replaced (for the
+    /// refinement's residual); empty otherwise.
     d: Vec<f64>,
     e: Vec<f64>,
     /// Inverse pivots `1 / p_j` of the guarded `LDL^T`.
     ipiv: Vec<f64>,
     l: Vec<f64>,
-    /// Rows of `J` (theta): `a = -s` (x), `b = c` (y).
-    a: Vec<f64>,
-    b: Vec<f64>,
+    /// Rows of `J` (theta): `a = -s` (x), `b = c` (y), as the link projections `s`, `c`.
+    sin_l: Arc<Vec<f64>>,
+    cos_l: Arc<Vec<f64>>,
     ya: Vec<f64>,
     yb: Vec<f64>,
     s: Matrix2<f64>,
@@ -240,6 +283,40 @@ fn reduced_negative_unguarded(
     Some((neg + positive_eigenvalues(&s, rank)).saturating_sub(rank))
 }
 
+/// The entries of `T` in row `j`: `d_j = k_j + k_{j+1} + fx c_j + fy s_j - sigma G_jj` and
+/// `e_j = -k_{j+1} + sigma` (`e` of the last row: 0).
+#[inline(always)]
+fn t_entries(
+    k: &[f64],
+    (c, s): (&[f64], &[f64]),
+    f: Vector2<f64>,
+    sigma: f64,
+    j: usize,
+) -> (f64, f64) {
+    let inner = j + 1 < k.len();
+    let kn = if inner { k[j + 1] } else { 0.0 };
+    let gjj = if inner { 2.0 } else { 1.0 };
+    let dj = k[j] + kn + f.x * c[j] + f.y * s[j] - sigma * gjj;
+    (dj, if inner { sigma - kn } else { 0.0 })
+}
+
+impl Drop for Bordered {
+    fn drop(&mut self) {
+        for v in [
+            &mut self.d,
+            &mut self.e,
+            &mut self.ipiv,
+            &mut self.l,
+            &mut self.ya,
+            &mut self.yb,
+        ] {
+            pool::give(std::mem::take(v));
+        }
+        give_shared(&mut self.sin_l);
+        give_shared(&mut self.cos_l);
+    }
+}
+
 /// Most replaced pivots handled exactly (each is a passive joint or a pivot through zero;
 /// a non-singular KKT matrix has at most two in exact arithmetic).
 const MAX_FIXES: usize = 16;
@@ -250,39 +327,29 @@ impl Bordered {
         let n = chain.n();
         let k = chain.stiffness();
         let last = n.saturating_sub(1);
-        let (mut d, mut e) = (zeros(n)?, zeros(last)?);
-        let (mut a, mut b) = (zeros(n)?, zeros(n)?);
-        let mut scale = 0.0f64;
-        for j in 0..n {
-            let inner = j < last;
-            let kn = if inner { k[j + 1] } else { 0.0 };
-            let gjj = if inner { 2.0 } else { 1.0 };
-            d[j] = k[j] + kn + f.x * lk.c[j] + f.y * lk.s[j] - sigma * gjj;
-            scale = scale.max(d[j].abs());
-            if inner {
-                e[j] = -kn + sigma;
-                scale = scale.max(e[j].abs());
-            }
-            a[j] = -lk.s[j];
-            b[j] = lk.c[j];
-        }
-        let scale = scale.max(1e-300);
+        let buffer = |len: usize| pool::take(WHAT, len);
+        // the entries of T, stored only where pivots are replaced (the refinement's residual
+        // needs them)
+        let (c, s) = (&lk.c[..], &lk.s[..]);
+        let entry = |j: usize| t_entries(k, (c, s), f, sigma, j);
+        let scale = (0..n)
+            .map(entry)
+            .fold(0.0f64, |m, (dj, ej)| m.max(dj.abs()).max(ej.abs()))
+            .max(1e-300);
+        let (sin_l, cos_l) = (Arc::clone(&lk.s), Arc::clone(&lk.c));
         // the guarded LDL^T of T and, in the same pass, the forward substitution of the two
         // columns of J^T: z_j = r_j - l_{j-1} z_{j-1}
-        let (mut piv, mut l) = (zeros(n)?, zeros(last)?);
-        let (mut ya, mut yb) = (zeros(n)?, zeros(n)?);
+        let (mut piv, mut l) = (buffer(n)?, buffer(last)?);
+        let (mut ya, mut yb) = (buffer(n)?, buffer(n)?);
         let mut fixes = Vec::new();
         let mut neg_t = 0;
         let (mut za, mut zb) = (0.0, 0.0);
+        let mut ep = 0.0;
         for j in 0..n {
-            let (lp, ep) = if j > 0 {
-                (l[j - 1], e[j - 1])
-            } else {
-                (0.0, 0.0)
-            };
-            let en = if j < last { e[j] } else { 0.0 };
-            let mut p = d[j] - ep * lp;
-            let row = (d[j].abs() + ep.abs() + en.abs()).max(1e-14 * scale);
+            let lp = if j > 0 { l[j - 1] } else { 0.0 };
+            let (dj, en) = entry(j);
+            let mut p = dj - ep * lp;
+            let row = (dj.abs() + ep.abs() + en.abs()).max(1e-14 * scale);
             // an inner pivot below 1e-4 of its row would amplify round-off in the pivots
             // after it: replace it by a pivot of the row's size and undo the change exactly
             // (Woodbury) below. The last pivot feeds no other: only a zero one is replaced.
@@ -294,15 +361,24 @@ impl Bordered {
             }
             neg_t += (p < 0.0) as usize;
             let ip = 1.0 / p;
-            piv[j] = ip;
+            piv.push(ip);
             if j < last {
-                l[j] = en * ip;
+                l.push(en * ip);
             }
-            za = a[j] - lp * za;
-            zb = b[j] - lp * zb;
-            ya[j] = za;
-            yb[j] = zb;
+            za = -sin_l[j] - lp * za;
+            zb = cos_l[j] - lp * zb;
+            ya.push(za);
+            yb.push(zb);
+            ep = en;
         }
+        let (d, e) = if fixes.is_empty() {
+            (Vec::new(), Vec::new())
+        } else {
+            (
+                filled(n, (0..n).map(|j| entry(j).0))?,
+                filled(last, (0..last).map(|j| entry(j).1))?,
+            )
+        };
         // back substitution x_j = z_j / p_j - l_j x_{j+1} of both columns, and the Schur
         // complement S = J T^-1 J^T
         let (mut xa, mut xb) = (0.0, 0.0);
@@ -313,10 +389,11 @@ impl Bordered {
             xb = yb[j] * piv[j] - lj * xb;
             ya[j] = xa;
             yb[j] = xb;
-            s_aa += a[j] * xa;
-            s_ab += a[j] * xb;
-            s_ba += b[j] * xa;
-            s_bb += b[j] * xb;
+            let (aj, bj) = (-sin_l[j], cos_l[j]);
+            s_aa += aj * xa;
+            s_ab += aj * xb;
+            s_ba += bj * xa;
+            s_bb += bj * xb;
         }
         let sm = Matrix2::new(s_aa, s_ab, s_ba, s_bb);
         let sm = 0.5 * (sm + sm.transpose());
@@ -327,8 +404,8 @@ impl Bordered {
             l,
             ya,
             yb,
-            a,
-            b,
+            sin_l,
+            cos_l,
             s: sm,
             s_inv: sm.try_inverse().filter(|i| i.iter().all(|v| v.is_finite())),
             fixes,
@@ -372,17 +449,16 @@ impl Bordered {
 
     /// `T_eps^-1 r`: forward `z_j = r_j - l_{j-1} z_{j-1}`, back `x_j = z_j / p_j - l_j x_{j+1}`.
     fn tri_solve(&self, r: &[f64]) -> Result<Vec<f64>> {
-        let n = self.d.len();
-        let mut z = zeros(n)?;
+        let n = self.ipiv.len();
         let mut prev = 0.0;
-        for ((zj, &rj), &lj) in z
-            .iter_mut()
-            .zip(r)
+        let forward = r
+            .iter()
             .zip(std::iter::once(&0.0).chain(&self.l))
-        {
-            prev = rj - lj * prev;
-            *zj = prev;
-        }
+            .map(|(&rj, &lj)| {
+                prev = rj - lj * prev;
+                prev
+            });
+        let mut z = filled(n, forward)?;
         let mut next = 0.0;
         for j in (0..n).rev() {
             let lj = if j + 1 < n { self.l[j] } else { 0.0 };
@@ -394,19 +470,70 @@ impl Bordered {
 
     /// One solve with `M_eps` (the factor with the replaced pivots).
     fn solve_eps(&self, r: &[f64], g: Vector2<f64>) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+        self.solve_eps_of(r.len(), r.iter().copied(), g)
+    }
+
+    /// [`Bordered::solve_eps`] with the right-hand side `r` given by its entries in order:
+    /// `w = T_eps^-1 r` (forward and back substitution, `J w` summed in the back
+    /// substitution), `nu = S^-1 (J w - g)`, `x = w - Y nu`.
+    fn solve_eps_of(
+        &self,
+        n: usize,
+        r: impl Iterator<Item = f64>,
+        g: Vector2<f64>,
+    ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
         let Some(si) = self.s_inv else {
             return Ok(None);
         };
-        let mut w = self.tri_solve(r)?;
-        let jw = Vector2::new(
-            self.a.iter().zip(&w).map(|(x, y)| x * y).sum::<f64>(),
-            self.b.iter().zip(&w).map(|(x, y)| x * y).sum::<f64>(),
-        );
-        let nu = si * (jw - g);
-        for j in 0..w.len() {
+        let mut prev = 0.0;
+        let forward = r
+            .zip(std::iter::once(&0.0).chain(&self.l))
+            .map(|(rj, &lj)| {
+                prev = rj - lj * prev;
+                prev
+            });
+        let mut w = filled(n, forward)?;
+        let (mut next, mut jx, mut jy) = (0.0, 0.0, 0.0);
+        for j in (0..n).rev() {
+            let lj = if j + 1 < n { self.l[j] } else { 0.0 };
+            next = w[j] * self.ipiv[j] - lj * next;
+            w[j] = next;
+            jx -= self.sin_l[j] * next;
+            jy += self.cos_l[j] * next;
+        }
+        let nu = si * (Vector2::new(jx, jy) - g);
+        for j in 0..n {
             w[j] -= self.ya[j] * nu.x + self.yb[j] * nu.y;
         }
         Ok(Some((w, nu)))
+    }
+
+    /// The Newton step `M [dq; dF] = -[r_q; e_t]` for the residual `r_q` (relative angles)
+    /// and the tip error `e_t`, without forming `D^T r_q`: `dq = D dtheta`, `dF = -nu`.
+    /// `None` where pivots were replaced (the caller then solves in full) or `M` is
+    /// singular.
+    #[allow(clippy::type_complexity)]
+    fn newton_step(
+        &self,
+        rq: &[f64],
+        et: Vector2<f64>,
+    ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
+        if !self.fixes.is_empty() {
+            return Ok(None);
+        }
+        let n = rq.len();
+        let rt = (0..n).map(|j| -(rq[j] - if j + 1 < n { rq[j + 1] } else { 0.0 }));
+        let Some((mut w, nu)) = self.solve_eps_of(n, rt, -et)? else {
+            return Ok(None);
+        };
+        if !(all_finite(&w) && nu.x.is_finite() && nu.y.is_finite()) {
+            return Ok(None);
+        }
+        // dq_j = dtheta_j - dtheta_{j-1}, in place
+        for j in (1..n).rev() {
+            w[j] -= w[j - 1];
+        }
+        Ok(Some((w, -nu)))
     }
 
     /// One solve with `M = M_eps - U D U^T` by Woodbury:
@@ -446,18 +573,19 @@ impl Bordered {
             return Ok(None);
         };
         let n = self.ya.len();
-        let (mut dx, mut dy) = (zeros(n)?, zeros(n)?);
-        let (mut px, mut py) = (0.0, 0.0);
-        for j in 0..n {
-            // column k of Y S^-1: ya S^-1[0, k] + yb S^-1[1, k]
-            let tx = self.ya[j] * si[(0, 0)] + self.yb[j] * si[(1, 0)];
-            let ty = self.ya[j] * si[(0, 1)] + self.yb[j] * si[(1, 1)];
-            dx[j] = tx - px;
-            dy[j] = ty - py;
-            px = tx;
-            py = ty;
-        }
-        let ok = dx.iter().chain(&dy).all(|v| v.is_finite());
+        // column k of Y S^-1, ya S^-1[0, k] + yb S^-1[1, k], as q-increments
+        let column = |k: usize| {
+            let mut prev = 0.0;
+            let t = self.ya.iter().zip(&self.yb).map(move |(a, b)| {
+                let t = a * si[(0, k)] + b * si[(1, k)];
+                let dq = t - prev;
+                prev = t;
+                dq
+            });
+            filled(n, t)
+        };
+        let (dx, dy) = (column(0)?, column(1)?);
+        let ok = all_finite(&dx) && all_finite(&dy);
         Ok(ok.then_some(([dx, dy], si)))
     }
 
@@ -480,9 +608,10 @@ impl Bordered {
             if j + 1 < n {
                 tx += self.e[j] * x[j + 1];
             }
-            res[j] = r[j] - tx - self.a[j] * nu.x - self.b[j] * nu.y;
-            jx.x += self.a[j] * x[j];
-            jx.y += self.b[j] * x[j];
+            let (aj, bj) = (-self.sin_l[j], self.cos_l[j]);
+            res[j] = r[j] - tx - aj * nu.x - bj * nu.y;
+            jx.x += aj * x[j];
+            jx.y += bj * x[j];
         }
         Ok((res, g - jx))
     }
@@ -505,7 +634,7 @@ impl Bordered {
                 nu += dnu;
             }
         }
-        let ok = x.iter().all(|v| v.is_finite()) && nu.x.is_finite() && nu.y.is_finite();
+        let ok = all_finite(&x) && nu.x.is_finite() && nu.y.is_finite();
         Ok(ok.then_some((x, nu)))
     }
 
@@ -523,7 +652,7 @@ impl Bordered {
         if self.fixes.is_empty() {
             return Ok(x);
         }
-        let n = self.d.len();
+        let n = self.ipiv.len();
         let nf = self.fixes.len();
         let mut c = nalgebra::DMatrix::zeros(nf, nf);
         let mut w = Vec::with_capacity(nf);
@@ -559,7 +688,7 @@ impl Bordered {
         if self.fixes.is_empty() {
             return Ok(self.neg_t);
         }
-        let n = self.d.len();
+        let n = self.ipiv.len();
         let r = self.fixes.len();
         let mut c = nalgebra::DMatrix::zeros(r, r);
         for (ib, &(jb, _)) in self.fixes.iter().enumerate() {
@@ -592,53 +721,95 @@ pub fn newton(
     f: Vector2<f64>,
     maxit: usize,
 ) -> Result<Option<(Vec<f64>, Vector2<f64>)>> {
-    Ok(newton_links(chain, target, q, f, maxit)?.map(|(q, f, _)| (q, f)))
+    Ok(newton_links(chain, target, (q, f), maxit, None)?.map(|(q, f, _)| (q, f)))
 }
 
-/// [`newton`], with the link projections at the converged state.
+/// [`newton`], with the link projections at the converged state. With `first` (the factor of
+/// a nearby state, that of the tangent a continuation step was predicted with) the first
+/// step is a chord step with it: from a tangent prediction `O(h^2)` off the branch it lands
+/// `O(h^3)` off, and the full Newton steps that follow (at least one) converge as from
+/// Newton's own first step. Where it does not cut the residual by [`CHORD_GAIN`], or Newton does not converge
+/// after it, Newton starts over from `(q, F)` without it (the plain iteration).
 #[allow(clippy::type_complexity)]
 pub(crate) fn newton_links(
     chain: &Chain,
     target: Vector2<f64>,
-    q: &[f64],
-    f: Vector2<f64>,
+    (q0, f0): (&[f64], Vector2<f64>),
     maxit: usize,
+    first: Option<&Bordered>,
 ) -> Result<Option<(Vec<f64>, Vector2<f64>, Links)>> {
+    if let Some(m) = first {
+        if let Some(found) = newton_iterate(chain, target, (q0, f0), maxit, Some(m))?.flatten() {
+            return Ok(Some(found));
+        }
+    }
+    Ok(newton_iterate(chain, target, (q0, f0), maxit, None)?.flatten())
+}
+
+/// A chord step that does not cut the relative residual by this factor is undone.
+const CHORD_GAIN: f64 = 1e-1;
+
+/// The Newton iteration of [`newton_links`]: `Ok(None)` only when the chord step with
+/// `first` was undone (then the caller starts over without it).
+#[allow(clippy::type_complexity)]
+fn newton_iterate(
+    chain: &Chain,
+    target: Vector2<f64>,
+    (q0, f0): (&[f64], Vector2<f64>),
+    maxit: usize,
+    first: Option<&Bordered>,
+) -> Result<Option<Option<(Vec<f64>, Vector2<f64>, Links)>>> {
     let sum_l = chain.total_length();
-    let mut q = q.to_vec();
-    let mut f = f;
-    // the factor of the last full step and the relative residual it was made at
-    let mut held: Option<(Bordered, f64)> = None;
+    let mut q = q0.to_vec();
+    let mut f = f0;
+    let mut chord_from = None;
     for it in 0..=maxit {
         crate::cancel::check()?;
         let lk = Links::new(chain.lengths(), &q)?;
         let rq = q_residual(chain, &lk, &q, f)?;
         let et = lk.tip() - target;
         let ts = tscale(chain, f) + 1e-300;
-        if norm(&rq) <= KKT_TOL * ts && et.norm() <= KKT_TOL * sum_l {
-            return Ok(Some((q, f, lk)));
-        }
-        if it == maxit || !(q.iter().all(|v| v.is_finite()) && f.x.is_finite() && f.y.is_finite()) {
-            return Ok(None);
-        }
         let res = (norm(&rq) / ts).max(et.norm() / sum_l.max(1e-300));
-        // one chord step with the last full step's factor once Newton is in its quadratic
-        // regime (that step cut the residual by CHORD_AFTER): its error is the product of
-        // the last two steps', as small as a full step's
-        let (m, fresh) = match held.take() {
-            Some((m, r0)) if res <= CHORD_AFTER * r0 => (m, false),
-            _ => (Bordered::new(chain, &lk, f, 0.0)?, true),
-        };
-        let mut rt = to_theta_gradient(&rq)?;
-        rt.iter_mut().for_each(|v| *v = -*v);
-        let Some((dth, nu)) = m.solve(&rt, -et)? else {
-            return Ok(None);
-        };
-        if fresh {
-            held = Some((m, res));
+        // after the chord step a full step follows, so that the state is a Newton step's
+        let after_chord = chord_from.take();
+        if let Some(before) = after_chord {
+            if !(res <= CHORD_GAIN * before) {
+                return Ok(None);
+            }
         }
-        let mut dq = to_q(&dth)?;
-        let mut df = -nu;
+        let converged = norm(&rq) <= KKT_TOL * ts && et.norm() <= KKT_TOL * sum_l;
+        if converged && after_chord.is_none() {
+            return Ok(Some(Some((q, f, lk))));
+        }
+        if it == maxit || !(all_finite(&q) && f.x.is_finite() && f.y.is_finite()) {
+            return Ok(Some(None));
+        }
+        let fresh;
+        let m = match first {
+            Some(m) if it == 0 => {
+                chord_from = Some(res);
+                m
+            }
+            _ => {
+                fresh = Bordered::new(chain, &lk, f, 0.0)?;
+                &fresh
+            }
+        };
+        let step = match m.newton_step(&rq, et)? {
+            Some(step) => Some(step),
+            None => {
+                let mut rt = to_theta_gradient(&rq)?;
+                rt.iter_mut().for_each(|v| *v = -*v);
+                match m.solve(&rt, -et)? {
+                    Some((dth, nu)) => Some((to_q(&dth)?, -nu)),
+                    None => None,
+                }
+            }
+        };
+        pool::give(rq);
+        let Some((mut dq, mut df)) = step else {
+            return Ok(Some(None));
+        };
         let big = max_abs(&dq);
         if big > 0.5 {
             let s = 0.5 / big;
@@ -649,13 +820,10 @@ pub(crate) fn newton_links(
             q[i] += dq[i];
         }
         f += df;
+        pool::give(dq);
     }
-    Ok(None)
+    Ok(Some(None))
 }
-
-/// A full Newton step that cuts the relative residual by this factor or more marks the
-/// quadratic regime, where one chord step with its factor follows.
-const CHORD_AFTER: f64 = 1e-3;
 
 /// Sensitivities of an equilibrium: `dq / d target` (two columns of length n) and
 /// `dF / d target` (rows fx, fy; columns x, y), from `M [dtheta; nu] = [0; e_k]`,
@@ -720,17 +888,18 @@ pub fn sensitivities_and_rate(
     q: &[f64],
     f: Vector2<f64>,
 ) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>, f64)>> {
-    sensitivities_and_rate_at(chain, &Links::new(chain.lengths(), q)?, q, f)
+    let lk = Links::new(chain.lengths(), q)?;
+    Ok(sensitivities_and_rate_at(chain, &lk, q, f)?.map(|(dq, df, rate, _)| (dq, df, rate)))
 }
 
-/// [`sensitivities_and_rate`] with the link projections `lk` of `q`.
+/// [`sensitivities_and_rate`] with the link projections `lk` of `q`, and the factor.
 #[allow(clippy::type_complexity)]
 pub(crate) fn sensitivities_and_rate_at(
     chain: &Chain,
     lk: &Links,
     q: &[f64],
     f: Vector2<f64>,
-) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>, f64)>> {
+) -> Result<Option<([Vec<f64>; 2], Matrix2<f64>, f64, Bordered)>> {
     let m = Bordered::new(chain, lk, f, 0.0)?;
     let Some((dq, df)) = tangent_of(&m, q.len())? else {
         return Ok(None);
@@ -738,7 +907,7 @@ pub(crate) fn sensitivities_and_rate_at(
     let b = Vector2::new(df[(0, 0)], df[(1, 0)]);
     let (w, wt) = super::kkt::second_variation_of(&lk.c, &lk.s, f, (&dq[0], b))?;
     let rate = solve_q(&m, (&w, wt))?.map_or(f64::NAN, |(_, d2f)| -d2f.x);
-    Ok(Some((dq, df, rate)))
+    Ok(Some((dq, df, rate, m)))
 }
 
 /// `dF / d tip` at `(q, F)`, NaN where the KKT matrix is singular.

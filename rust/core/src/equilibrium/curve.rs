@@ -136,6 +136,8 @@ fn curve_with(
     dy: f64,
     opts: &CurveOptions,
 ) -> Result<Curve> {
+    // the O(n) buffers of the steps are reused within the curve
+    let _buffers = super::pool::scope();
     let p0 = tip(chain, chain.initial_angles());
     let sweep = Sweep {
         dxs: dx_values,
@@ -149,20 +151,20 @@ fn curve_with(
     };
     let points: Vec<CurvePoint> = rows
         .into_iter()
-        .map(|r| {
-            let p = tip(chain, &r.q);
-            CurvePoint {
-                dx: p0.x - p.x,
-                dy: p.y - p0.y,
+        .map(|r| -> Result<CurvePoint> {
+            let (x, y) = super::sincos::tip(chain.lengths(), &r.q)?;
+            Ok(CurvePoint {
+                dx: p0.x - x,
+                dy: y - p0.y,
                 force: r.f,
                 energy: energy(chain, &r.q),
                 angles: r.q,
                 stable: r.stable,
                 label: r.label,
                 stiffness: r.stiffness,
-            }
+            })
         })
-        .collect();
+        .collect::<Result<_>>()?;
     events.sort_by(|a, b| a.index.cmp(&b.index).then(a.dx.total_cmp(&b.dx)));
     Ok(Curve {
         points,

@@ -455,22 +455,36 @@ pub(crate) fn branch_point(
     })
 }
 
+/// The tangents of the nodes that continuations on a segment started from, by node.
+type StartTangents = std::cell::RefCell<std::collections::HashMap<usize, Option<Tangent>>>;
+
 /// The stable branch through the sampled `nodes` (non-straight), evaluated at `d` (fixed
 /// `dy`) by continuation from the nearest node; `None` where it cannot be followed or is not
 /// a strict minimum there.
 fn eval_branch(
     kern: Kernels,
     chain: &Chain,
-    nodes: &[&BranchPoint],
+    (nodes, tangents): (&[&BranchPoint], &StartTangents),
     d: f64,
     sweep: Sweep<'_>,
     with_rate: bool,
 ) -> crate::Result<Option<BranchPoint>> {
-    let Some(start) = nodes
+    let Some((at, start)) = nodes
         .iter()
-        .min_by(|a, b| (a.d - d).abs().total_cmp(&(b.d - d).abs()))
+        .enumerate()
+        .min_by(|a, b| (a.1.d - d).abs().total_cmp(&(b.1.d - d).abs()))
     else {
         return Ok(None);
+    };
+    let cached = tangents.borrow().get(&at).cloned();
+    let known = match (cached, &start.tangent) {
+        (Some(t), _) => t,
+        (None, Some(t)) => Some(t.clone()),
+        (None, None) => {
+            let t = kern.tangent(chain, &start.q, start.f)?;
+            tangents.borrow_mut().insert(at, t.clone());
+            t
+        }
     };
     let (t0, t1) = (sweep.target(start.d, sweep.dy), sweep.target(d, sweep.dy));
     let sum_l = chain.total_length();
@@ -478,7 +492,7 @@ fn eval_branch(
         sweep.opts.hmax * sum_l,
         super::continuation::TRACE_HMIN * sum_l,
     );
-    let tangent = start.tangent.as_ref();
+    let tangent = known.as_ref();
     let Some((q, f)) = trace(kern, chain, &start.q, start.f, tangent, t0, t1, hmax, hmin)? else {
         return Ok(None);
     };
@@ -512,7 +526,8 @@ pub(crate) fn branch_events(
         if pts.len() < 2 {
             continue;
         }
-        let eval = |d: f64, rate: bool| eval_branch(kern, chain, &pts, d, sweep, rate);
+        let tangents = StartTangents::default();
+        let eval = |d: f64, rate: bool| eval_branch(kern, chain, (&pts, &tangents), d, sweep, rate);
         out.extend(segment_events(
             chain.lengths(),
             &pts,

@@ -101,28 +101,33 @@ impl Here {
         Ok(predict(tangent, &self.q, self.f, dt))
     }
 
-    /// Label and tangent stiffness, and the state as a branch point.
+    /// Label and tangent stiffness, and the state as a branch point (without its tangent: a
+    /// curve keeps every branch point until its events are located, and the few searches
+    /// that start from one recompute it).
     fn examine(&mut self, kern: Kernels, chain: &Chain) -> Result<(String, BranchPoint)> {
         let label = equilibrium_label(chain.lengths(), &self.q);
         let state = (self.q.clone(), self.f);
-        let p = if label == STRAIGHT {
-            BranchPoint::straight(self.d, state, self.tangent.clone().flatten())
-        } else if let (Some(t), Some(s)) = (&self.tangent, self.rate) {
-            let k = t.as_ref().map_or(f64::NAN, Tangent::stiffness);
-            BranchPoint {
+        if label == STRAIGHT {
+            return Ok((label, BranchPoint::straight(self.d, state, None)));
+        }
+        let mut p = match (&self.tangent, self.rate) {
+            (Some(t), Some(s)) => BranchPoint {
                 d: self.d,
+                k: t.as_ref().map_or(f64::NAN, Tangent::stiffness),
+                s,
                 q: state.0,
                 f: state.1,
-                k,
-                s,
-                tangent: t.clone(),
+                tangent: None,
+            },
+            _ => {
+                let known = self.tangent.take();
+                let p = branch_point(kern, chain, self.d, state, known, true)?;
+                self.rate = Some(p.s);
+                self.tangent = Some(p.tangent.clone());
+                p
             }
-        } else {
-            branch_point(kern, chain, self.d, state, self.tangent.clone(), true)?
         };
-        if self.tangent.is_none() && label != STRAIGHT {
-            self.tangent = Some(p.tangent.clone());
-        }
+        p.tangent = None;
         Ok((label, p))
     }
 }
@@ -179,7 +184,8 @@ impl Stable<'_> {
         let (kern, c) = (self.kern, self.chain);
         let (t0, t1) = (self.target(self.st.d, self.st.dy), self.target(d, dy));
         let p = self.st.predict(kern, c, t1 - t0)?;
-        match kern.settle(c, t1, &p)? {
+        let from = self.st.tangent.as_ref().and_then(Option::as_ref);
+        match kern.settle(c, t1, (&p, from))? {
             Settled::Lost => {
                 *on_branch = false;
                 Ok(false)
@@ -381,20 +387,29 @@ pub(crate) fn follow_stable(kern: Kernels, chain: &Chain, sweep: Sweep<'_>) -> F
         nodes: Vec::new(),
         seg: 0,
     };
+    // the rows are the branch points at the samples: their angles move to the rows once the
+    // events are located
     let mut rows = Vec::with_capacity(dxs.len());
     for (i, &d) in dxs.iter().enumerate() {
         s.step_to(d, dy, i)?;
         let (label, node) = s.st.examine(kern, chain)?;
-        rows.push(Row {
-            q: s.st.q.clone(),
-            f: s.st.f,
-            label,
-            stiffness: node.k,
-            stable: true,
-        });
+        rows.push((s.nodes.len(), label, node.k));
         s.nodes.push((s.seg, node));
     }
     let mut events = s.events;
     events.extend(branch_events(kern, chain, &s.nodes, sweep)?);
+    let rows = rows
+        .into_iter()
+        .map(|(at, label, stiffness)| {
+            let p = &mut s.nodes[at].1;
+            Row {
+                q: std::mem::take(&mut p.q),
+                f: p.f,
+                label,
+                stiffness,
+                stable: true,
+            }
+        })
+        .collect();
     Ok((rows, events))
 }

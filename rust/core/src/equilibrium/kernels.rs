@@ -16,6 +16,8 @@
 //! converged residuals, [`super::reduced::INERTIA_TOL`] for the inertia), so a curve followed
 //! with either agrees to rounding.
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix2, Vector2};
 
 use super::continuation::{Prediction, CORRECTOR_ITERATIONS};
@@ -31,10 +33,31 @@ pub(crate) type State = (Vec<f64>, Vector2<f64>);
 
 /// The tangent of a branch of equilibria: `dq / d target` (one column per tip coordinate)
 /// and `dF / d target` (rows fx, fy; columns x, y), from `M [dq; dF] = [0; I]`.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub(crate) struct Tangent {
     pub dq: [Vec<f64>; 2],
     pub df: Matrix2<f64>,
+    /// The bordered factor of the KKT matrix it was solved with, where the bordered kernels
+    /// made it: the next corrector's first step reuses it.
+    pub factor: Option<Arc<bd::Bordered>>,
+}
+
+impl Drop for Tangent {
+    fn drop(&mut self) {
+        for v in &mut self.dq {
+            super::pool::give(std::mem::take(v));
+        }
+    }
+}
+
+impl std::fmt::Debug for Tangent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tangent")
+            .field("dq", &self.dq)
+            .field("df", &self.df)
+            .field("factor", &self.factor.is_some())
+            .finish()
+    }
 }
 
 impl Tangent {
@@ -93,7 +116,11 @@ impl Kernels {
             Kernels::Bordered => bd::sensitivities(chain, q, f)?,
             Kernels::Dense => kkt::sensitivities(chain, q, f)?,
         };
-        Ok(sens.map(|(dq, df)| Tangent { dq, df }))
+        Ok(sens.map(|(dq, df)| Tangent {
+            dq,
+            df,
+            factor: None,
+        }))
     }
 
     /// Strict minimum under displacement control: every eigenvalue of the reduced Hessian
@@ -136,16 +163,18 @@ impl Kernels {
     /// The corrector of a continuation step and what the follower asks of its result: Newton
     /// from the prediction `p` towards `target` ([`continuation::correct`]), whether the state
     /// is a strict minimum, and then its tangent and fall rate. The bordered kernels share the
-    /// link projections of the converged state between the three.
+    /// link projections of the converged state between the three, and take the first Newton
+    /// step with the factor of the tangent `from` predicted with (see [`bd::newton_links`]).
     pub(crate) fn settle(
         self,
         chain: &Chain,
         target: Vector2<f64>,
-        p: &Prediction,
+        (p, from): (&Prediction, Option<&Tangent>),
     ) -> Result<Settled> {
         let maxit = CORRECTOR_ITERATIONS;
+        let first = from.and_then(|t| t.factor.as_deref());
         let found = match self {
-            Kernels::Bordered => bd::newton_links(chain, target, &p.q, p.f, maxit)?
+            Kernels::Bordered => bd::newton_links(chain, target, (&p.q, p.f), maxit, first)?
                 .map(|(q, f, lk)| ((q, f), Some(lk))),
             Kernels::Dense => self
                 .newton(chain, target, &p.q, p.f, maxit)?
@@ -162,8 +191,12 @@ impl Kernels {
             return Ok(Settled::Unstable);
         }
         let tangent = match &lk {
-            Some(lk) => bd::sensitivities_and_rate_at(chain, lk, &q, f)?
-                .map(|(dq, df, rate)| (Tangent { dq, df }, rate)),
+            Some(lk) => {
+                bd::sensitivities_and_rate_at(chain, lk, &q, f)?.map(|(dq, df, rate, m)| {
+                    let factor = Some(Arc::new(m));
+                    (Tangent { dq, df, factor }, rate)
+                })
+            }
             None => self.tangent_and_rate(chain, &q, f)?,
         };
         Ok(Settled::Stable((q, f), tangent))
@@ -178,8 +211,12 @@ impl Kernels {
         f: Vector2<f64>,
     ) -> Result<Option<(Tangent, f64)>> {
         match self {
-            Kernels::Bordered => Ok(bd::sensitivities_and_rate(chain, q, f)?
-                .map(|(dq, df, rate)| (Tangent { dq, df }, rate))),
+            Kernels::Bordered => Ok(bd::sensitivities_and_rate(chain, q, f)?.map(
+                |(dq, df, rate)| {
+                    let factor = None;
+                    (Tangent { dq, df, factor }, rate)
+                },
+            )),
             Kernels::Dense => {
                 let Some(t) = self.tangent(chain, q, f)? else {
                     return Ok(None);

@@ -34,6 +34,7 @@ pub mod force;
 pub mod grid;
 pub mod kernels;
 pub mod kkt;
+mod pool;
 pub mod reduced;
 pub mod rows;
 mod sincos;

@@ -74,21 +74,21 @@ fn sincos_reduced(x: f64) -> (f64, f64) {
     (s, c)
 }
 
-/// `c_j = lengths_j cos theta_j`, `s_j = lengths_j sin theta_j` for the angles `theta`.
+/// `c_j = lengths_j cos theta_j`, `s_j = lengths_j sin theta_j` for the angles `theta`, on
+/// the widest vector instruction set this CPU has (the same operations on each, no fused
+/// multiply-add: the same bits on every CPU).
 pub(crate) fn projections(lengths: &[f64], theta: &[f64], c: &mut [f64], s: &mut [f64]) {
-    let fast = theta.iter().all(|t| t.abs() <= FAST_LIMIT);
-    if fast {
-        for (((&l, &t), cj), sj) in lengths
-            .iter()
-            .zip(theta)
-            .zip(c.iter_mut())
-            .zip(s.iter_mut())
-        {
-            let (sn, cs) = sincos_reduced(t);
-            *cj = l * cs;
-            *sj = l * sn;
-        }
-    } else {
+    use crate::buckling::lanes::{isa, Isa};
+    let fast = match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `isa()` returns an instruction set only when this CPU has it.
+        Isa::Avx512 => unsafe { reduced_avx512(lengths, theta, c, s) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Isa::Avx2 => unsafe { reduced_avx2(lengths, theta, c, s) },
+        _ => reduced_body(lengths, theta, c, s),
+    };
+    if !fast {
         for (((&l, &t), cj), sj) in lengths
             .iter()
             .zip(theta)
@@ -100,6 +100,54 @@ pub(crate) fn projections(lengths: &[f64], theta: &[f64], c: &mut [f64], s: &mut
             *sj = l * sn;
         }
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reduced_avx2(lengths: &[f64], theta: &[f64], c: &mut [f64], s: &mut [f64]) -> bool {
+    reduced_body(lengths, theta, c, s)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn reduced_avx512(lengths: &[f64], theta: &[f64], c: &mut [f64], s: &mut [f64]) -> bool {
+    reduced_body(lengths, theta, c, s)
+}
+
+/// The projections by the reduction above; `false` (and the output not to be used) where an
+/// angle exceeds [`FAST_LIMIT`] or is not finite.
+#[inline(always)]
+fn reduced_body(lengths: &[f64], theta: &[f64], c: &mut [f64], s: &mut [f64]) -> bool {
+    let mut ok = true;
+    for (((&l, &t), cj), sj) in lengths
+        .iter()
+        .zip(theta)
+        .zip(c.iter_mut())
+        .zip(s.iter_mut())
+    {
+        ok &= t.abs() <= FAST_LIMIT;
+        let (sn, cs) = sincos_reduced(t);
+        *cj = l * cs;
+        *sj = l * sn;
+    }
+    ok
+}
+
+/// The tip `(sum L_j cos theta_j, sum L_j sin theta_j)` of the relative angles `q`: the
+/// absolute angles (a prefix sum), their projections ([`projections`], vectorised), the sums.
+pub(crate) fn tip(lengths: &[f64], q: &[f64]) -> crate::Result<(f64, f64)> {
+    let n = q.len();
+    let what = "the link projections of a tip";
+    let mut theta = crate::alloc::try_with_capacity::<f64>(what, n, n)?;
+    let mut th = 0.0;
+    theta.extend(q.iter().map(|&qj| {
+        th += qj;
+        th
+    }));
+    let mut c = crate::alloc::try_filled(what, n, n, 0.0)?;
+    let mut s = crate::alloc::try_filled(what, n, n, 0.0)?;
+    projections(lengths, &theta, &mut c, &mut s);
+    Ok((c.iter().sum(), s.iter().sum()))
 }
 
 #[cfg(test)]
@@ -150,6 +198,36 @@ mod tests {
             }
         }
         assert!(worst > 0.0 || angles.is_empty());
+    }
+
+    #[test]
+    fn tip_equals_the_kinematics_tip() {
+        let l = [1.0, 0.5, 2.0, 0.7];
+        let q = [0.3, -1.2, 2.5, 0.05];
+        let (x, y) = tip(&l, &q).unwrap();
+        let (mut th, mut xe, mut ye) = (0.0f64, 0.0, 0.0);
+        for (lj, qj) in l.iter().zip(q) {
+            th += qj;
+            xe += lj * th.cos();
+            ye += lj * th.sin();
+        }
+        assert!((x - xe).abs() <= 4.0 * f64::EPSILON && (y - ye).abs() <= 4.0 * f64::EPSILON);
+    }
+
+    /// The projections on this CPU's widest instruction set are the baseline's bits.
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        let n = 1000;
+        let l: Vec<f64> = (0..n)
+            .map(|i| 0.5 + (i as f64 * 0.37).sin().abs())
+            .collect();
+        let th: Vec<f64> = (0..n).map(|i| 7.0 * (i as f64 * 1.618).sin()).collect();
+        let (mut c, mut s) = (vec![0.0; n], vec![0.0; n]);
+        let (mut cb, mut sb) = (vec![0.0; n], vec![0.0; n]);
+        projections(&l, &th, &mut c, &mut s);
+        assert!(reduced_body(&l, &th, &mut cb, &mut sb));
+        assert!(c.iter().zip(&cb).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(s.iter().zip(&sb).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 
     #[test]
